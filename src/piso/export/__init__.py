@@ -1,0 +1,142 @@
+"""Write a PISO schedule in the form each telescope's tools take.
+
+========================  ===========================================  ======================
+``fmt``                   what                                         files
+========================  ===========================================  ======================
+``vla-opt``               VLA OPT/SCT source-list import text          ``path``
+``meerkat-astrokat``      astrokat observation YAML + katpoint CSV     ``path``, ``.csv``
+``atca-sched``            CABB ``.sch`` schedule (Dwell scans)         ``path``
+``atca-mosaic``           caobs ``.mos`` mosaic of the targets         ``path``
+``csv``, ``json``,        the schedule table as it is                  ``path``
+``ecsv``
+========================  ===========================================  ======================
+
+The schedule is an `~astropy.table.Table` in observing order, one row per scan, with columns
+``name``, ``ra_deg``, ``dec_deg`` (ICRS), ``kind`` (target, phase, flux or bandpass) and
+``exposure_s`` (time on source), and optionally ``start_utc``, ``stop_utc`` (ISO 8601),
+``slew_s``, ``lst_start`` (hours), ``probability``, ``n_galaxies``. ``meta`` holds
+``telescope``, ``band``, ``event``, ``start_utc`` and optionally ``frequency_mhz``,
+``project``, ``observer`` (and the exporter-specific keys named in each module).
+See :func:`example_schedule`.
+
+Files are never overwritten unless ``force=True``, and are written atomically (a temporary
+file in the same folder, then ``os.replace``).
+"""
+
+from datetime import datetime, timedelta, timezone
+from pathlib import Path
+
+from astropy.table import Table
+
+from ..errors import PisoError
+from . import atca, atca_mosaic, meerkat, tables, vla
+from ._common import gmst_hours
+
+__all__ = ["FORMATS", "export_schedule", "example_schedule"]
+
+FORMATS = frozenset({"vla-opt", "meerkat-astrokat", "atca-sched", "atca-mosaic", "csv", "json", "ecsv"})
+
+
+def export_schedule(schedule, fmt, path, *, force=False):
+    """Write ``schedule`` to ``path`` in format ``fmt``.
+
+    Parameters
+    ----------
+    schedule : `~astropy.table.Table`
+        The schedule, one row per scan in observing order (see the module docstring).
+    fmt : str
+        One of :data:`FORMATS`.
+    path : str or `~pathlib.Path`
+        Output file. ``meerkat-astrokat`` also writes the catalogue at ``path`` with a
+        ``.csv`` suffix; ``atca-mosaic`` needs a lowercase name ending in ``.mos``.
+    force : bool
+        Overwrite existing files.
+
+    Returns
+    -------
+    list of `~pathlib.Path`
+        The files written.
+
+    Raises
+    ------
+    PisoError
+        Unknown format, an existing file without ``force``, or a schedule the format
+        cannot express (missing columns, wrong telescope, bad mosaic name...).
+    """
+    path = Path(path)
+    if fmt == "vla-opt":
+        return vla.write(schedule, path, force=force)
+    if fmt == "meerkat-astrokat":
+        return meerkat.write(schedule, path, force=force)
+    if fmt == "atca-sched":
+        return atca.write(schedule, path, force=force)
+    if fmt == "atca-mosaic":
+        return atca_mosaic.write(schedule, path, force=force)
+    if fmt in tables.RENDER:
+        return tables.write(schedule, path, fmt, force=force)
+    raise PisoError(f"unknown export format {fmt!r}; choose one of: {', '.join(sorted(FORMATS))}")
+
+
+# Site longitudes (deg E) for the example's LSTs (FACTS section 0).
+_LONGITUDE = {"vla": -107.61828, "meerkat": 21.44389, "atca": 149.55014, "ugmrt": 74.0499}
+_BAND = {"vla": ("S", 3000.0), "meerkat": ("L", 1284.0), "atca": ("16cm", 2100.0), "ugmrt": ("band5", 1260.0)}
+
+
+def example_schedule(telescope="vla", *, scheduled=True):
+    """A small schedule near the S250101a example: a flux calibrator, then targets between visits
+    to a phase calibrator.
+
+    Parameters
+    ----------
+    telescope : {'vla', 'meerkat', 'atca', 'ugmrt'}
+    scheduled : bool
+        Include ``start_utc``, ``stop_utc``, ``slew_s`` and ``lst_start`` (60 s slews).
+
+    Returns
+    -------
+    `~astropy.table.Table`
+    """
+    if telescope not in _LONGITUDE:
+        raise PisoError(f"example_schedule: unknown telescope {telescope!r}")
+    if telescope == "vla":
+        flux = ("J1331+3030", 202.784533, 30.509156, "flux", 420.0)  # 3C286
+    else:
+        flux = ("J1939-6342", 294.854275, -63.712675, "flux", 300.0)  # PKS 1934-638
+    phase = ("J1311-2216", 197.619417, -22.271611, "phase", 90.0)
+    targets = [
+        ("P001", 197.448775, -23.383831, 600.0, 0.021, 3),
+        ("P002", 197.760417, -23.670000, 480.0, 0.015, 2),
+        ("P003", 196.388000, -24.045917, 720.0, 0.012, 1),
+        ("P004", 197.102500, -22.901200, 300.0, 0.008, 4),
+    ]
+    rows = [flux + (None, None), phase + (None, None)]
+    rows += [(n, ra, dec, "target", t, p, g) for n, ra, dec, t, p, g in targets[:2]]
+    rows.append(phase + (None, None))
+    rows += [(n, ra, dec, "target", t, p, g) for n, ra, dec, t, p, g in targets[2:]]
+    rows.append(phase + (None, None))
+
+    band, freq = _BAND[telescope]
+    t0 = datetime(2025, 1, 2, 1, 0, 0, tzinfo=timezone.utc)
+    table = Table(
+        rows=[r[:5] for r in rows], names=("name", "ra_deg", "dec_deg", "kind", "exposure_s"),
+        dtype=(str, float, float, str, float),
+    )  # fmt: skip
+    table["probability"] = [r[5] if r[5] is not None else 0.0 for r in rows]
+    table["n_galaxies"] = [r[6] if r[6] is not None else 0 for r in rows]
+    table.meta.update(
+        telescope=telescope, band=band, frequency_mhz=freq, event="S250101a",
+        start_utc=t0.isoformat(timespec="seconds").replace("+00:00", ""), project="PISO-TEST",
+        observer="piso",
+    )  # fmt: skip
+    if scheduled:
+        start, stop, slew, lst = [], [], [], []
+        t = t0
+        for row in table:
+            slew.append(60.0)
+            t = t + timedelta(seconds=60)
+            start.append(t.isoformat(timespec="seconds").replace("+00:00", ""))
+            lst.append((gmst_hours(t) + _LONGITUDE[telescope] / 15) % 24)
+            t = t + timedelta(seconds=float(row["exposure_s"]))
+            stop.append(t.isoformat(timespec="seconds").replace("+00:00", ""))
+        table["slew_s"], table["start_utc"], table["stop_utc"], table["lst_start"] = slew, start, stop, lst
+    return table
