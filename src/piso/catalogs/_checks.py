@@ -1,0 +1,148 @@
+"""Column conversion and row validation shared by the catalog readers."""
+
+import logging
+
+import numpy as np
+
+from ..errors import PisoError
+from .known import MISSING_STRINGS
+
+log = logging.getLogger("piso.catalogs")
+
+MISSING_DISTANCE_POLICIES = ("drop", "keep")
+
+
+def as_float(column, *, name, source):
+    """A table column as float64 with NaN for masked or missing entries.
+
+    Text columns are parsed, with ``null``, ``--``, ``<NA>`` etc. read as missing.
+
+    Raises
+    ------
+    PisoError
+        If an entry is not a number.
+    """
+    mask = np.ma.getmaskarray(column) if hasattr(column, "mask") else None
+    data = np.asarray(getattr(column, "data", column))
+    if data.dtype.kind in "SU":
+        data = np.char.strip(data.astype(str))
+        missing = np.isin(np.char.lower(data), list(MISSING_STRINGS))
+        out = np.full(data.shape, np.nan)
+        try:
+            out[~missing] = data[~missing].astype(np.float64)
+        except ValueError:
+            for i in np.flatnonzero(~missing):
+                try:
+                    float(data[i])
+                except ValueError:
+                    raise PisoError(
+                        f"{source}: column {name!r} row {i + 1}: cannot read {str(data[i])!r} as a number"
+                    ) from None
+            raise
+    elif data.dtype.kind in "biuf":
+        out = data.astype(np.float64)
+    else:
+        raise PisoError(f"{source}: column {name!r} has type {data.dtype}, expected numbers")
+    if mask is not None and mask.any():
+        out = np.where(mask, np.nan, out)
+    return out
+
+
+def as_str(column):
+    """A table column as a str array (bytes decoded, whitespace stripped); missing -> ''."""
+    data = np.asarray(getattr(column, "data", column))
+    if data.dtype.kind == "S":
+        data = np.char.decode(data, "utf-8", "replace")
+    out = np.char.strip(data.astype(str))
+    if hasattr(column, "mask"):
+        out = np.where(np.ma.getmaskarray(column), "", out)
+    return out
+
+
+def has_missing_str(values):
+    """Whether a str array has any empty/``null``/``<NA>``-like entry."""
+    return bool(np.isin(np.char.lower(values), list(MISSING_STRINGS)).any())
+
+
+def _describe(catalog, rows, index):
+    """``row R (id 'X')`` for error messages; R counts data rows from 1."""
+    return f"row {rows[index] + 1} (id {str(catalog.id[index])!r})"
+
+
+def validate(catalog, rows, *, columns, has_distance, drop_invalid, missing_distance):
+    """Check positions and distances; drop or reject bad rows.
+
+    Parameters
+    ----------
+    catalog : GalaxyCatalog
+        Freshly read galaxies.
+    rows : ndarray of int
+        Each galaxy's 0-based data row in the file, for messages.
+    columns : dict
+        Field -> column name used, for messages.
+    has_distance : bool
+        Whether the file had a distance (or redshift) column at all.
+    drop_invalid : bool
+        Drop rows with a bad position or distance (logged warning) instead of
+        raising `PisoError`.
+    missing_distance : {"drop", "keep"}
+        What to do with rows whose distance is missing when the file has a
+        distance column: drop them (logged warning with the count) or keep
+        them with NaN distance.
+
+    Returns
+    -------
+    GalaxyCatalog
+    """
+    if missing_distance not in MISSING_DISTANCE_POLICIES:
+        raise ValueError(f"missing_distance must be one of {MISSING_DISTANCE_POLICIES}")
+    source = catalog.source
+    # RA of exactly 360 deg is the same place as 0 deg.
+    catalog.ra_deg[catalog.ra_deg == 360.0] = 0.0
+    ra, dec = catalog.ra_deg, catalog.dec_deg
+    with np.errstate(invalid="ignore"):
+        bad_pos = ~(np.isfinite(ra) & np.isfinite(dec) & (ra >= 0) & (ra < 360) & (np.abs(dec) <= 90))
+    with np.errstate(invalid="ignore"):
+        bad_dist = ~np.isnan(catalog.distance_mpc) & ~(
+            np.isfinite(catalog.distance_mpc) & (catalog.distance_mpc > 0)
+        )
+    keep = np.ones(len(catalog), bool)
+    for bad, what, col, value in [
+        (
+            bad_pos,
+            "RA outside [0, 360) deg, Dec outside [-90, 90] deg, or a missing position",
+            f"{columns.get('ra')!r}/{columns.get('dec')!r}",
+            lambda i: f"RA={float(ra[i])!r}, Dec={float(dec[i])!r}",
+        ),
+        (
+            bad_dist,
+            "a negative, zero or infinite distance",
+            repr(columns.get("distance") or columns.get("redshift")),
+            lambda i: f"distance={float(catalog.distance_mpc[i])!r} Mpc",
+        ),
+    ]:
+        count = int(bad.sum())
+        if not count:
+            continue
+        first = int(np.flatnonzero(bad)[0])
+        message = (
+            f"{source}: {count} row(s) with {what} (column {col}); "
+            f"first at {_describe(catalog, rows, first)}: {value(first)}"
+        )
+        if not drop_invalid:
+            raise PisoError(message + "; fix the file or pass drop_invalid=True (--drop-invalid) to drop them")
+        log.warning("%s; dropped", message)
+        keep &= ~bad
+    if has_distance:
+        missing = keep & np.isnan(catalog.distance_mpc)
+        count = int(missing.sum())
+        if count and missing_distance == "drop":
+            log.warning(
+                "%s: dropped %d of %d galaxies with no distance (column %r); "
+                "pass missing_distance='keep' to keep them with NaN distance",
+                source, count, len(catalog), columns.get("distance") or columns.get("redshift"),
+            )
+            keep &= ~missing
+    else:
+        log.info("%s: no distance or redshift column; distances are unknown (NaN)", source)
+    return catalog if keep.all() else catalog.select(keep)
