@@ -1,0 +1,381 @@
+"""Where to put a beam: candidate centres shifted to trade probability against time.
+
+Paper §2.1 (Eq. 5, Fig. 3) and flowchart steps 5-7. A *candidate* is anchored on
+a seed galaxy; its centre may move up to ``shift_radius`` (default: the beam's
+cut radius, the paper's :math:`r_b`) from the seed. For a centre :math:`c`,
+the beam *claims* the remaining galaxies inside the cut radius whose time
+:math:`t_i = t_\\mathrm{ref}(d_i/d_\\mathrm{ref})^4/b(\\theta_i)^2` fits under the
+cap, and its time is :math:`T = \\max(T_\\mathrm{min}, \\max_i t_i)`, so every
+claimed galaxy is reached to the luminosity limit.
+
+Objectives (``objective``), all with "equal weight" on probability and time:
+
+``rate`` (default)
+    :math:`P_b/T` with the paper's beam probability :math:`P_b=\\sum_i p_i b(\\theta_i)`
+    (Eq. 3): equal weight in :math:`\\log P_b - \\log T`. This is what makes the
+    four two-galaxy cases of Fig. 3 come out as the paper draws them.
+``rate-unweighted``
+    :math:`\\sum_i p_i / T`: probability reached to the limit per second.
+``probability``
+    :math:`P_b` alone (time only through the cap and the budget), ties to the shorter.
+
+Claim rules (``claim``): ``all`` claims every reachable galaxy in the beam
+(the paper); ``best`` claims the prefix (by time) that maximises the objective,
+leaving the slow ones for a later beam.
+
+The search per candidate is a hexagonal grid of centres within the shift
+radius, plus the positions of nearby galaxies, refined by a shrinking pattern
+search. Everything is evaluated in batches of candidates with numpy.
+"""
+
+from dataclasses import dataclass, field
+
+import astropy.units as u
+import numpy as np
+
+from .errors import PisoError
+
+__all__ = ["BeamSearch", "PlacedBeam", "OBJECTIVES", "CLAIMS", "radec_to_vec", "vec_to_radec"]
+
+OBJECTIVES = ("rate", "rate-unweighted", "probability")
+CLAIMS = ("all", "best")
+_ARCMIN = np.pi / (180 * 60)
+
+
+def radec_to_vec(ra_deg, dec_deg):
+    """Unit vectors (..., 3) from RA, Dec in degrees."""
+    ra = np.deg2rad(np.asarray(ra_deg, float))
+    dec = np.deg2rad(np.asarray(dec_deg, float))
+    cd = np.cos(dec)
+    return np.stack([cd * np.cos(ra), cd * np.sin(ra), np.sin(dec)], axis=-1)
+
+
+def vec_to_radec(vec):
+    """RA in [0, 360) and Dec in degrees from vectors (..., 3)."""
+    vec = np.asarray(vec, float)
+    ra = np.rad2deg(np.arctan2(vec[..., 1], vec[..., 0])) % 360.0
+    dec = np.rad2deg(np.arcsin(np.clip(vec[..., 2] / np.linalg.norm(vec, axis=-1), -1, 1)))
+    return ra, dec
+
+
+def chord_of_arcmin(theta_arcmin):
+    """Chord length on the unit sphere for an angle in arcmin."""
+    return 2 * np.sin(0.5 * np.asarray(theta_arcmin) * _ARCMIN)
+
+
+def separation_arcmin(a, b):
+    """Angle between unit vectors, in arcmin, accurate at small separations."""
+    chord = np.linalg.norm(np.asarray(a) - np.asarray(b), axis=-1)
+    return 2 * np.arcsin(np.clip(chord / 2, 0, 1)) / _ARCMIN
+
+
+def _tangent_basis(seed):
+    """East and north unit vectors (B,3) at each seed (B,3); safe at the poles."""
+    ref = np.where(np.abs(seed[:, 2:3]) > 0.999, [[1.0, 0, 0]], [[0, 0, 1.0]])
+    east = np.cross(ref, seed)
+    east /= np.linalg.norm(east, axis=1, keepdims=True)
+    north = np.cross(seed, east)
+    return east, north
+
+
+def _hex_grid(step):
+    """Offsets (x, y) of a hexagonal grid of spacing ``step`` inside the unit disc."""
+    n = int(np.ceil(1 / step)) + 1
+    i, j = np.meshgrid(np.arange(-n, n + 1), np.arange(-n, n + 1))
+    x = (i + 0.5 * j).ravel() * step
+    y = (j * np.sqrt(3) / 2).ravel() * step
+    keep = x**2 + y**2 <= 1 + 1e-9
+    return np.stack([x[keep], y[keep]], axis=1)
+
+
+@dataclass
+class PlacedBeam:
+    """One chosen pointing."""
+
+    centre: np.ndarray
+    """Unit vector of the beam centre."""
+    exposure_s: float
+    """Time on source (whole seconds)."""
+    score: float
+    """Objective value that chose it."""
+    members: np.ndarray
+    """Indices of the claimed galaxies in the galaxy arrays given to the search."""
+    offset_arcmin: np.ndarray
+    """Offset of each claimed galaxy from the centre."""
+    response: np.ndarray
+    """Beam power response at each claimed galaxy."""
+    time_needed_s: np.ndarray
+    """Time each claimed galaxy needs at its offset (all are <= ``exposure_s``)."""
+    seed: int = -1
+    """Index of the galaxy the candidate was anchored on (-1: none)."""
+
+    @property
+    def radec(self):
+        ra, dec = vec_to_radec(self.centre)
+        return float(ra), float(dec)
+
+
+@dataclass
+class BeamSearch:
+    """Scores and places beams on a set of galaxies (plain numpy inside)."""
+
+    beam: object
+    """Primary beam (:class:`piso.beams.PrimaryBeam`)."""
+    exposure: object
+    """Time model (:class:`piso.exposure.ExposureModel`)."""
+    objective: str = "rate"
+    """One of :data:`OBJECTIVES`."""
+    claim: str = "all"
+    """One of :data:`CLAIMS`."""
+    shift_radius: u.Quantity | None = None
+    """Largest move of the centre from its seed galaxy (default: the beam's cut radius)."""
+    grid_step: float = 1 / 2
+    """Spacing of the centre grid, as a fraction of the shift radius."""
+    refine_levels: int = 4
+    """Halvings of the pattern-search step after the grid."""
+    galaxy_centres: int = 12
+    """How many nearby galaxies' positions are also tried as centres."""
+    quick_centres: int = 8
+    """Centres tried by the quick search (the seed and the closest galaxies)."""
+    max_batch_elements: int = 200_000
+    """Size of a batch (candidates x centres x neighbours) evaluated at once."""
+    _grid: np.ndarray = field(init=False, repr=False)
+
+    def __post_init__(self):
+        if self.objective not in OBJECTIVES:
+            raise PisoError(f"--objective must be one of {', '.join(OBJECTIVES)}, got {self.objective!r}")
+        if self.claim not in CLAIMS:
+            raise PisoError(f"--claim must be one of {', '.join(CLAIMS)}, got {self.claim!r}")
+        self.cut_arcmin = float(self.beam.cut_radius_arcmin)
+        self._cut_chord2 = float(chord_of_arcmin(self.cut_arcmin)) ** 2
+        shift = self.cut_arcmin if self.shift_radius is None else float(
+            u.Quantity(self.shift_radius).to_value(u.arcmin))
+        if shift < 0:
+            raise PisoError(f"--shift-radius must not be negative, got {self.shift_radius}")
+        self.shift_arcmin = shift
+        self._grid = _hex_grid(self.grid_step) if shift > 0 else np.zeros((1, 2))
+        self.tmin = self.exposure.minimum_s
+        self.cap = self.exposure.cap_s
+
+    @property
+    def neighbourhood_arcmin(self):
+        """Galaxies a candidate can claim lie within this angle of its seed."""
+        return self.shift_arcmin + self.cut_arcmin
+
+    # -- scoring -----------------------------------------------------------------------------
+    def _score(self, centres, nb, nb_ok, caps, vec, prob, tau):
+        """Score centres (B,M,3) against neighbours ``nb`` (B,N) -> score, T, t_threshold (B,M)."""
+        g = vec[nb]
+        chord2 = 2 - 2 * np.einsum("bmk,bnk->bmn", centres, g)
+        np.maximum(chord2, 0, out=chord2)
+        inside = (chord2 <= self._cut_chord2) & nb_ok[:, None, :]
+        # angle from chord: theta = 2 asin(c/2) = c (1 + c^2/24 + ...), exact to 1e-9 here
+        theta = np.sqrt(chord2) * (1 + chord2 / 24) / _ARCMIN
+        resp = np.where(inside, self.beam.response_arcmin(np.where(inside, theta, 0.0)), 0.0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = np.ceil(tau[nb][:, None, :] / resp**2)
+        ok = inside & (resp > 0) & (t <= caps[:, None, None])
+        t = np.where(ok, t, np.inf)
+        weight = resp if self.objective != "rate-unweighted" else 1.0
+        pw = np.where(ok, prob[nb][:, None, :] * weight, 0.0)
+        if self.claim == "all":
+            tmax = np.max(np.where(ok, t, -np.inf), axis=-1)
+            T = np.maximum(self.tmin, tmax)
+            score = self._objective(pw.sum(-1), T)
+            score = np.where(np.isfinite(tmax), score, -np.inf)
+            return score, T, tmax
+        order = np.argsort(t, axis=-1)
+        ts = np.take_along_axis(t, order, -1)
+        P = np.cumsum(np.take_along_axis(pw, order, -1), axis=-1)
+        T = np.maximum(self.tmin, ts)
+        s = np.where(np.isfinite(ts), self._objective(P, T), -np.inf)
+        k = np.argmax(s, axis=-1)[..., None]
+        tk = np.take_along_axis(ts, k, -1)[..., 0]
+        return np.take_along_axis(s, k, -1)[..., 0], np.maximum(self.tmin, tk), tk
+
+    def _objective(self, P, T):
+        with np.errstate(divide="ignore", invalid="ignore"):
+            if self.objective == "probability":
+                return np.where(P > 0, P - 1e-12 * T, -np.inf)
+            return np.where(P > 0, P / T, -np.inf)
+
+    def upper_bounds(self, csr, prob, tau, alive, cap, rows=None):
+        """A bound on candidates' scores that removals and a smaller cap can only lower.
+
+        A neighbour at angle :math:`\delta` from the seed is at least
+        :math:`\max(0, \delta - r_\mathrm{shift})` from any centre the candidate
+        may take, so it needs at least :math:`\tau' = \tau / b^2` there and adds at
+        most :math:`p\,b`. For a claimed set whose slowest such bound is
+        :math:`\tau'^*`, the probability is at most that of the neighbours with
+        :math:`\tau' \le \tau'^*` and the time at least :math:`\max(T_\mathrm{min}, \tau'^*)`.
+
+        Parameters
+        ----------
+        csr : tuple (indptr, indices, sep_arcmin)
+            Neighbourhoods of all seeds and each neighbour's angle from its seed.
+        prob, tau, alive : arrays (N,)
+        cap : float
+            Effective time cap (s).
+        rows : array of int, optional
+            Seeds to bound (default: all).
+        """
+        indptr, indices, sep = csr
+        if rows is None:
+            rows = np.arange(len(indptr) - 1)
+        rows = np.asarray(rows, dtype=np.intp)
+        counts = indptr[rows + 1] - indptr[rows]
+        pos = np.repeat(indptr[rows] - np.cumsum(counts) + counts, counts) + np.arange(counts.sum())
+        owner = np.repeat(np.arange(rows.size), counts)
+        gal = indices[pos]
+        gap = np.clip(sep[pos] - self.shift_arcmin, 0, None)
+        b = np.where(gap <= self.cut_arcmin, self.beam.response_arcmin(np.minimum(gap, self.cut_arcmin)), 0.0)
+        with np.errstate(divide="ignore"):
+            t0 = np.ceil(tau[gal] / b**2)
+        keep = alive[gal] & (b > 0) & (t0 <= cap)
+        weight = 1.0 if self.objective == "rate-unweighted" else b[keep]
+        owner, t0, p = owner[keep], t0[keep], prob[gal][keep] * weight
+        ub = np.full(rows.size, -np.inf)
+        if owner.size == 0:
+            return ub
+        order = np.lexsort((t0, owner))
+        owner, t0, p = owner[order], t0[order], p[order]
+        csum = np.cumsum(p)
+        starts = np.searchsorted(owner, owner, side="left")
+        P = csum - np.where(starts > 0, csum[starts - 1], 0.0)
+        s = P if self.objective == "probability" else P / np.maximum(self.tmin, t0)
+        np.maximum.at(ub, owner, s)
+        return ub
+
+    # -- search ------------------------------------------------------------------------------
+    def evaluate(self, seeds, neighbours, vec, prob, tau, alive, cap, full=True):
+        """Best centre for each seed.
+
+        Parameters
+        ----------
+        seeds : array of int (B,)
+            Seed galaxy indices.
+        neighbours : list of int arrays
+            For each seed, the galaxies within :attr:`neighbourhood_arcmin`.
+        vec, prob, tau, alive : arrays (N, 3), (N,), (N,), (N,)
+            Galaxy unit vectors, probabilities, on-axis times (s) and the mask of
+            galaxies not yet claimed.
+        cap : float
+            Effective time cap in seconds (the smaller of the user cap and the budget left).
+        full : bool
+            Full search (grid, nearby galaxies, refinement); otherwise a quick one
+            that tries only the seed and the closest few galaxies (a lower bound
+            on the full search's score).
+
+        Returns
+        -------
+        score, T : arrays (B,)
+        centres : array (B, 3)
+        """
+        B = len(seeds)
+        score = np.full(B, -np.inf)
+        T = np.full(B, np.nan)
+        centres = vec[seeds].copy()
+        live = [nb[alive[nb]] for nb in neighbours]
+        sizes = np.array([len(x) for x in live])
+        order = np.argsort(sizes)
+        M = len(self._grid) + self.galaxy_centres if full else self.quick_centres
+        start = 0
+        while start < B:
+            n = max(sizes[order[start]], 1)
+            stop = start + 1
+            # grow the batch while the padded size stays within the element budget
+            while stop < B and (stop - start + 1) * M * max(sizes[order[stop]], 1) <= self.max_batch_elements:
+                stop += 1
+            idx = order[start:stop]
+            n = max(sizes[idx].max(), 1)
+            s, t, c = self._evaluate_batch(seeds[idx], [live[i] for i in idx], n, vec, prob, tau, cap, full)
+            score[idx], T[idx], centres[idx] = s, t, c
+            start = stop
+        return score, T, centres
+
+    def _evaluate_batch(self, seeds, live, n, vec, prob, tau, cap, full):
+        B = len(seeds)
+        nb = np.zeros((B, n), dtype=np.intp)
+        nb_ok = np.zeros((B, n), dtype=bool)
+        for b, x in enumerate(live):
+            nb[b, : len(x)] = x
+            nb_ok[b, : len(x)] = True
+        caps = np.full(B, cap)
+        seed_vec = vec[seeds]
+        east, north = _tangent_basis(seed_vec)
+        r = self.shift_arcmin * _ARCMIN
+        if full:
+            grid = (seed_vec[:, None, :] + r * (self._grid[None, :, 0, None] * east[:, None, :]
+                                                + self._grid[None, :, 1, None] * north[:, None, :]))
+            grid /= np.linalg.norm(grid, axis=-1, keepdims=True)
+        else:
+            grid = seed_vec[:, None, :]
+        # nearby galaxies within the shift radius as centres (closest first), padded with the seed
+        n_gal = self.galaxy_centres if full else self.quick_centres - 1
+        gal = np.repeat(seed_vec[:, None, :], n_gal, axis=1)
+        if n_gal and n > 0:
+            sep = separation_arcmin(vec[nb], seed_vec[:, None, :])
+            sep = np.where(nb_ok & (sep <= self.shift_arcmin), sep, np.inf)
+            k = min(n_gal, n)
+            pick = np.argsort(sep, axis=1)[:, :k]
+            picked = np.take_along_axis(nb, pick, 1)
+            valid = np.isfinite(np.take_along_axis(sep, pick, 1))
+            gal[:, :k] = np.where(valid[..., None], vec[picked], seed_vec[:, None, :])
+        cand = np.concatenate([grid, gal], axis=1)
+        s, T, _ = self._score(cand, nb, nb_ok, caps, vec, prob, tau)
+        best = np.argmax(s, axis=1)
+        rows = np.arange(B)
+        c = cand[rows, best]
+        s_best, T_best = s[rows, best], T[rows, best]
+        # pattern search: 8 directions, step halving
+        h = 0.5 * self.grid_step * r
+        ang = np.arange(8) * np.pi / 4
+        dirs = np.stack([np.cos(ang), np.sin(ang)], axis=1)
+        for _ in range(self.refine_levels if (r > 0 and full) else 0):
+            trial = c[:, None, :] + h * (dirs[None, :, 0, None] * east[:, None, :]
+                                         + dirs[None, :, 1, None] * north[:, None, :])
+            trial /= np.linalg.norm(trial, axis=-1, keepdims=True)
+            st, Tt, _ = self._score(trial, nb, nb_ok, caps, vec, prob, tau)
+            far = separation_arcmin(trial, seed_vec[:, None, :]) > self.shift_arcmin
+            st = np.where(far, -np.inf, st)
+            j = np.argmax(st, axis=1)
+            better = st[rows, j] > s_best
+            c = np.where(better[:, None], trial[rows, j], c)
+            T_best = np.where(better, Tt[rows, j], T_best)
+            s_best = np.where(better, st[rows, j], s_best)
+            h *= 0.5
+        return s_best, T_best, c
+
+    def rescore(self, centres, neighbours, vec, prob, tau, alive, cap):
+        """Scores and times of beams kept at ``centres`` (B,3), with the current galaxies and cap."""
+        B = len(centres)
+        score, T = np.full(B, -np.inf), np.full(B, np.nan)
+        live = [nb[alive[nb]] for nb in neighbours]
+        sizes = np.array([max(len(x), 1) for x in live])
+        order = np.argsort(sizes)
+        step = max(1, self.max_batch_elements // max(int(sizes.max()), 1))
+        for start in range(0, B, step):
+            idx = order[start:start + step]
+            n = int(sizes[idx].max())
+            nb = np.zeros((idx.size, n), dtype=np.intp)
+            ok = np.zeros((idx.size, n), dtype=bool)
+            for b, i in enumerate(idx):
+                nb[b, :len(live[i])] = live[i]
+                ok[b, :len(live[i])] = True
+            s, t, _ = self._score(centres[idx][:, None, :], nb, ok, np.full(idx.size, cap), vec, prob, tau)
+            score[idx], T[idx] = s[:, 0], t[:, 0]
+        return score, T
+
+    def members(self, centre, neighbours, vec, prob, tau, alive, cap):
+        """Galaxies a beam at ``centre`` claims, as a :class:`PlacedBeam` (score filled in)."""
+        nb = neighbours[alive[neighbours]]
+        s, T, thr = self._score(centre[None, None, :], nb[None, :], np.ones((1, nb.size), bool),
+                                np.array([cap]), vec, prob, tau)
+        theta = separation_arcmin(vec[nb], centre)
+        resp = np.where(theta <= self.cut_arcmin, self.beam.response_arcmin(np.minimum(theta, self.cut_arcmin)), 0.0)
+        with np.errstate(divide="ignore"):
+            t = np.ceil(tau[nb] / resp**2)
+        take = (theta <= self.cut_arcmin) & (resp > 0) & (t <= min(cap, thr[0, 0]))
+        return PlacedBeam(centre=centre, exposure_s=float(T[0, 0]), score=float(s[0, 0]),
+                          members=nb[take], offset_arcmin=theta[take], response=resp[take],
+                          time_needed_s=t[take])
