@@ -1,15 +1,13 @@
 """Shared pieces of the exporters: checks, sexagesimal text, names, safe writes."""
 
 import math
-import os
 import re
-import tempfile
 from datetime import datetime, timezone
-from pathlib import Path
 
 import numpy as np
 
 from ..errors import PisoError
+from ..fileio import write_files  # noqa: F401  (used by the format modules)
 
 KINDS = ("target", "phase", "flux", "bandpass")
 REQUIRED = ("name", "ra_deg", "dec_deg", "kind", "exposure_s")
@@ -208,43 +206,3 @@ def clean_text(text, drop=";,"):
     return re.sub(f"[{re.escape(drop)}\\r\\n]", "_", str(text)).strip()
 
 
-# --- writing --------------------------------------------------------------------------------
-
-
-def write_files(texts, *, force=False):
-    """Write ``{path: text}`` atomically (temp file in the same folder, then ``os.replace``).
-
-    Every path is checked before anything is written, so a refused export writes nothing.
-
-    Returns
-    -------
-    list of `~pathlib.Path`
-        The files written, in the order given.
-
-    Raises
-    ------
-    PisoError
-        If a file exists and ``force`` is false, or its folder does not exist.
-    """
-    paths = [Path(p) for p in texts]
-    for path in paths:
-        if path.exists() and not force:
-            raise PisoError(f"{path} exists; use --force to overwrite")
-        if not path.parent.is_dir():
-            raise PisoError(f"folder {path.parent} does not exist (for {path})")
-    umask = os.umask(0)
-    os.umask(umask)
-    for path, text in zip(paths, texts.values()):
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-        try:
-            with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as f:
-                f.write(text)
-                f.flush()
-                os.fsync(f.fileno())
-            os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; give the usual mode
-            os.replace(tmp, path)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-            raise
-    return paths

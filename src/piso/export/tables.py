@@ -9,38 +9,14 @@
 
 import io
 import json
-import math
 
 import astropy.units as u
-import numpy as np
 from astropy.table import Table
 
+from ..fileio import to_plain
 from ._common import check_schedule, write_files
 
 UNITS = {"ra_deg": u.deg, "dec_deg": u.deg, "exposure_s": u.s, "slew_s": u.s, "lst_start": u.hourangle}
-
-
-def _plain(value):
-    """A JSON-ready Python value."""
-    if isinstance(value, np.ma.core.MaskedConstant) or value is None:
-        return None
-    if isinstance(value, (bytes, np.bytes_)):
-        return value.decode()
-    if isinstance(value, u.Quantity):
-        return _plain(value.value)
-    if isinstance(value, np.ndarray):
-        return [_plain(v) for v in value.tolist()]
-    if isinstance(value, np.generic):
-        value = value.item()
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {str(k): _plain(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_plain(v) for v in value]
-    if isinstance(value, (str, int, float, bool)):
-        return value
-    return str(value)
 
 
 def render_json(schedule):
@@ -48,8 +24,8 @@ def render_json(schedule):
     check_schedule(schedule, "json")
     rows = []
     for row in schedule:
-        rows.append({c: _plain(row[c]) for c in schedule.colnames})
-    doc = {"summary": _plain(dict(schedule.meta)), "pointings": rows}
+        rows.append({c: to_plain(row[c]) for c in schedule.colnames})
+    doc = {"summary": to_plain(dict(schedule.meta)), "pointings": rows}
     return json.dumps(doc, indent=2, allow_nan=False) + "\n"
 
 
