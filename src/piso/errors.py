@@ -10,3 +10,7 @@ class PisoError(Exception):
     """Bad input: the message names the file, column or value at fault."""
 
     exit_code = 2
+
+
+class PisoWarning(UserWarning):
+    """A result is usable but less reliable than usual (e.g. a 2D-only sky map)."""
