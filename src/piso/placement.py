@@ -200,7 +200,7 @@ class BeamSearch:
             return np.where(P > 0, P / T, -np.inf)
 
     def upper_bounds(self, csr, prob, tau, alive, cap, rows=None):
-        """A bound on candidates' scores that removals and a smaller cap can only lower.
+        r"""A bound on candidates' scores that removals and a smaller cap can only lower.
 
         A neighbour at angle :math:`\delta` from the seed is at least
         :math:`\max(0, \delta - r_\mathrm{shift})` from any centre the candidate

@@ -179,7 +179,7 @@ def plan_piso(problem, search: BeamSearch, budget_s):
             evaluate(todo[0] + todo[1], 2)
             continue
         heapq.heappop(heap)
-        placed = search.members(centre[k], neighbours(k), vec, prob, tau, alive, cap())
+        placed = search.members(centre[k].copy(), neighbours(k), vec, prob, tau, alive, cap())
         if placed.members.size == 0 or placed.exposure_s > remaining + 1e-9:
             demote([k])
             continue

@@ -1,0 +1,77 @@
+"""Plain-text reports of plans for the terminal."""
+
+
+def _fmt_time(seconds):
+    seconds = float(seconds)
+    h, rem = divmod(round(seconds), 3600)
+    m, s = divmod(rem, 60)
+    return f"{h:d}h{m:02d}m{s:02d}s" if h else f"{m:d}m{s:02d}s"
+
+
+def summary_rows(plan):
+    s = plan.summary
+    reg = s.get("region", {})
+    rows = [
+        ("event", s.get("event", "")),
+        ("telescope / band", f"{s.get('telescope', '')} {s.get('band', '')}"
+                             f" ({s.get('settings', {}).get('frequency_ghz', float('nan')):.3g} GHz)"),
+        ("beam", f"{s.get('settings', {}).get('beam', '')}, cut at "
+                 f"{s.get('settings', {}).get('beam_cutoff', 0):.0%} power = "
+                 f"{s.get('settings', {}).get('beam_cut_radius_arcmin', float('nan')):.2f}'"),
+        ("region", f"{reg.get('level', 0):.0%} volume: {reg.get('n_galaxies', 0)} galaxies, "
+                   f"{reg.get('area_deg2', float('nan')):.1f} deg2, "
+                   f"{reg.get('distance_mean_mpc', float('nan')):.0f} +- {reg.get('distance_std_mpc', float('nan')):.0f} Mpc"),
+        ("pointings", s.get("n_pointings", 0)),
+        ("galaxies covered", s.get("n_galaxies", 0)),
+        ("probability covered", f"{s.get('probability', 0):.4f}  (galaxy-weighted; region holds "
+                                f"{reg.get('probability', float('nan')):.4f})"),
+        ("2D probability in beams", f"{s.get('footprint_probability_2d', float('nan')):.4f}"),
+        ("time on source", f"{_fmt_time(s.get('time_used_s', 0))} of {_fmt_time(s.get('time_budget_s', 0))}"),
+    ]
+    if "total_slew_deg" in s:
+        rows.append(("total slew", f"{s['total_slew_deg']:.1f} deg, {_fmt_time(s.get('total_slew_s', 0))}"))
+    if s.get("left_out"):
+        rows.append(("left out", ", ".join(f"{k}: {v}" for k, v in s["left_out"].items())))
+    return rows
+
+
+def print_plan(plan, out, *, pointings=True, summary=True):
+    """Pointings (one line each) and the summary."""
+    s = plan.summary
+    if pointings:
+        print(f"# {s.get('method', '').upper()} plan: {len(plan.pointings)} pointings", file=out)
+        print(f"{'name':6s} {'RA (deg)':>10s} {'Dec (deg)':>10s} {'time (s)':>9s} {'galaxies':>8s} "
+              f"{'prob':>9s} {'cum. prob':>9s}", file=out)
+        cum = 0.0
+        for p in plan.pointings:
+            cum += p.probability
+            print(f"{p.name:6s} {p.ra_deg:10.5f} {p.dec_deg:+10.5f} {p.exposure_s:9.0f} "
+                  f"{p.n_galaxies:8d} {p.probability:9.2e} {cum:9.4f}", file=out)
+    if summary:
+        print(f"# summary ({s.get('method', '')})", file=out)
+        for k, v in summary_rows(plan):
+            print(f"  {k:24s} {v}", file=out)
+
+
+def print_comparison(plans, out):
+    """The summaries of several plans side by side."""
+    names = list(plans)
+    keys = ["n_pointings", "n_galaxies", "probability", "footprint_probability_2d", "time_used_s",
+            "total_slew_deg", "total_slew_s"]
+    labels = {"n_pointings": "pointings", "n_galaxies": "galaxies covered",
+              "probability": "probability covered", "footprint_probability_2d": "2D probability in beams",
+              "time_used_s": "time on source (s)", "total_slew_deg": "total slew (deg)",
+              "total_slew_s": "total slew (s)"}
+    print("# comparison", file=out)
+    print(f"  {'':26s}" + "".join(f"{n:>14s}" for n in names), file=out)
+    for k in keys:
+        vals = [plans[n].summary.get(k) for n in names]
+        if all(v is None for v in vals):
+            continue
+        cells = "".join(f"{v:14.4f}" if isinstance(v, float) and k in ("probability", "footprint_probability_2d")
+                        else f"{v:14.1f}" if isinstance(v, float) else f"{v!s:>14s}" for v in vals)
+        print(f"  {labels[k]:26s}{cells}", file=out)
+    if "piso" in plans and "ranked" in plans:
+        a, b = plans["piso"].summary["probability"], plans["ranked"].summary["probability"]
+        if b > 0:
+            print(f"  {'PISO gain over ranked':26s}{100 * (a - b) / b:13.1f}%", file=out)

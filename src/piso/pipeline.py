@@ -1,0 +1,267 @@
+"""The whole PISO pipeline, from files to plans (paper flowchart steps 1-7).
+
+:func:`prepare` reads the sky map and catalog, weights the galaxies and builds
+the beam, time model and search; :func:`run` makes one plan from that, so the
+PISO and galaxy-ranked plans of a comparison share every input.
+"""
+
+import time
+from dataclasses import asdict, dataclass, field
+from importlib import resources
+from pathlib import Path
+
+import astropy.units as u
+import numpy as np
+
+from . import __version__
+from .errors import PisoError
+from .exposure import ExposureModel
+from .placement import CLAIMS, OBJECTIVES, BeamSearch
+from .plan import Plan, Pointing
+from .planner import METHODS, Problem, plan_piso, plan_ranked
+
+__all__ = ["PlanRequest", "Inputs", "prepare", "run", "make_plans", "example_paths",
+           "footprint_probability"]
+
+
+def example_paths():
+    """Bundled real inputs for ``piso plan --example``: the GW170817 map and the 50MGC catalog."""
+    root = resources.files("piso") / "data" / "examples"
+    return Path(str(root / "GW170817.multiorder.fits")), Path(str(root / "50MGC_catalog_short.fits.gz"))
+
+
+@dataclass
+class PlanRequest:
+    """Everything a plan depends on, with the paper's VLA S-band setup as defaults."""
+
+    skymap: str
+    """Path to the HEALPix FITS sky map (flat or multi-order, optionally gzipped)."""
+    catalog: object
+    """Path to the galaxy catalog, or a :class:`~piso.catalogs.GalaxyCatalog`."""
+    columns: dict | None = None
+    """Column mapping for the catalog (see :func:`piso.catalogs.parse_column_map`)."""
+    telescope: str = "vla"
+    """Telescope name or profile file."""
+    band: str = "S"
+    """Observing band of the telescope."""
+    frequency: u.Quantity | None = None
+    """Frequency for the beam (default: the band centre)."""
+    beam: str | None = None
+    """Beam model spec overriding the band's (e.g. ``gaussian:fwhm=14arcmin``)."""
+    cutoff: float = 0.1
+    """Power level at which the beam is cut (the paper: 10 %)."""
+    time_budget: u.Quantity = 7.5 * u.h
+    """Time on source available (the paper's T_ToO)."""
+    reference_time: u.Quantity = 240 * u.s
+    """Time that reaches the luminosity limit on axis at ``reference_distance``."""
+    reference_distance: u.Quantity = 200 * u.Mpc
+    """Distance at which ``reference_time`` reaches the limit."""
+    luminosity: u.Quantity | None = None
+    """Limiting spectral luminosity; with ``snr``, derives the reference time from the band's sensitivity."""
+    snr: float = 4.0
+    """Detection threshold (sigma) used with ``luminosity``."""
+    cap: u.Quantity | None = None
+    """Longest time for one pointing (default: none beyond the budget)."""
+    min_exposure: u.Quantity = 60 * u.s
+    """Shortest scan."""
+    weight: str = "mass"
+    """Galaxy weight scheme (mass, lum_b, lum_k, sfr, uniform, or e.g. ``2*sfr+1*mass``)."""
+    missing: str = "median"
+    """What a galaxy without a value for the weight gets."""
+    level: float = 0.9
+    """Credible level of the region searched."""
+    distance_range: tuple | None = None
+    """Distance range (Mpc) of the galaxies; required for a 2D sky map."""
+    objective: str = "rate"
+    """Beam objective (see :mod:`piso.placement`)."""
+    claim: str = "all"
+    """Claim rule (see :mod:`piso.placement`)."""
+    shift_radius: u.Quantity | None = None
+    """Largest shift of a beam centre from its seed galaxy (default: the cut radius)."""
+    extra: dict = field(default_factory=dict)
+    """Anything else to record in the summary."""
+
+
+@dataclass
+class Inputs:
+    """A prepared request: data read, galaxies weighted, models built."""
+
+    request: PlanRequest
+    localization: object
+    catalog: object
+    probabilities: object
+    problem: Problem
+    beam: object
+    exposure: ExposureModel
+    search: BeamSearch
+    telescope: object
+    prepare_s: float
+
+
+def _beam(request, telescope):
+    from .beams import parse_beam_spec
+
+    band = telescope.band(request.band)
+    freq = band.frequency if request.frequency is None else request.frequency
+    if request.beam:
+        return parse_beam_spec(request.beam, freq, request.cutoff)
+    if request.frequency is None:
+        return band.beam(cutoff=request.cutoff)
+    return parse_beam_spec(band.beam_model, freq, request.cutoff)
+
+
+def _exposure(request, telescope):
+    kwargs = dict(cap=request.cap, minimum=request.min_exposure)
+    if request.luminosity is not None:
+        band = telescope.band(request.band)
+        if band.rms_sqrt_time is None:
+            raise PisoError(f"--luminosity: no sensitivity is known for {telescope.name} band "
+                            f"{band.name}; give --ref-time and --ref-distance instead")
+        return ExposureModel.from_sensitivity(band.rms_sqrt_time, request.luminosity, request.snr,
+                                              reference_distance=request.reference_distance, **kwargs)
+    return ExposureModel(reference_time=request.reference_time,
+                         reference_distance=request.reference_distance, **kwargs)
+
+
+def prepare(request: PlanRequest) -> Inputs:
+    """Read and weight everything a plan needs (flowchart steps 1-5)."""
+    from .catalogs import GalaxyCatalog, read_catalog
+    from .localization import Localization
+    from .telescopes import get_telescope
+    from .weighting import galaxy_probabilities
+
+    t0 = time.perf_counter()
+    if not 0 < request.level < 1:
+        raise PisoError(f"--level must be between 0 and 1, got {request.level}")
+    budget = u.Quantity(request.time_budget).to_value(u.s)
+    if not np.isfinite(budget) or budget <= 0:
+        raise PisoError(f"--time must be positive, got {request.time_budget}")
+    telescope = get_telescope(request.telescope)
+    beam = _beam(request, telescope)
+    exposure = _exposure(request, telescope)
+    search = BeamSearch(beam, exposure, objective=request.objective, claim=request.claim,
+                        shift_radius=request.shift_radius)
+    localization = Localization.read(request.skymap)
+    catalog = request.catalog
+    if not isinstance(catalog, GalaxyCatalog):
+        catalog = read_catalog(catalog, columns=request.columns)
+    probs = galaxy_probabilities(localization, catalog, scheme=request.weight, level=request.level,
+                                 distance_range=request.distance_range, missing=request.missing)
+    region = np.flatnonzero(probs.in_region & (probs.probability > 0))
+    problem = Problem.from_arrays(catalog.ra_deg[region], catalog.dec_deg[region],
+                                  probs.probability[region], catalog.distance_mpc[region], index=region)
+    return Inputs(request, localization, catalog, probs, problem, beam, exposure, search, telescope,
+                  time.perf_counter() - t0)
+
+
+def footprint_probability(localization, ra_deg, dec_deg, radius_arcmin):
+    """2D probability of the sky map inside the union of the beams' cut-radius discs."""
+    import healpy as hp
+
+    if len(ra_deg) == 0:
+        return 0.0
+    order = int(np.clip(np.ceil(np.log2(58.6 * 60 * 8 / max(radius_arcmin, 1e-3))), 6, 29))
+    nside = 2**order
+    vec = hp.ang2vec(np.asarray(ra_deg), np.asarray(dec_deg), lonlat=True)
+    radius = np.deg2rad(radius_arcmin / 60)
+    pix = np.unique(np.concatenate([hp.query_disc(nside, v, radius, nest=True) for v in vec]))
+    ra, dec = hp.pix2ang(nside, pix, nest=True, lonlat=True)
+    return float(np.sum(localization.sky_density(ra, dec)) * hp.nside2pixarea(nside))
+
+
+def _pointings(inputs, placed):
+    cat, probs, problem = inputs.catalog, inputs.probabilities, inputs.problem
+    out = []
+    for k, b in enumerate(placed):
+        rows = problem.index[b.members]
+        ra, dec = b.radec
+        galaxies = {
+            "id": np.asarray(cat.id)[rows].astype(str),
+            "ra_deg": cat.ra_deg[rows], "dec_deg": cat.dec_deg[rows],
+            "distance_mpc": cat.distance_mpc[rows], "offset_arcmin": b.offset_arcmin,
+            "beam_response": b.response, "probability": probs.probability[rows],
+            "time_needed_s": b.time_needed_s,
+        }
+        out.append(Pointing(name=f"P{k + 1:03d}", ra_deg=ra, dec_deg=dec, exposure_s=b.exposure_s,
+                            probability=float(galaxies["probability"].sum()),
+                            beam_probability=float(np.sum(galaxies["probability"] * b.response)),
+                            galaxies=galaxies))
+    return out
+
+
+def _settings(inputs):
+    r = inputs.request
+    q = lambda x, unit: None if x is None else float(u.Quantity(x).to_value(unit))  # noqa: E731
+    return {
+        "weight": r.weight, "missing_weight": r.missing, "level": r.level,
+        "distance_range_mpc": None if r.distance_range is None else [q(x, u.Mpc) for x in r.distance_range],
+        "beam": inputs.beam.name, "beam_cutoff": r.cutoff,
+        "beam_cut_radius_arcmin": float(inputs.beam.cut_radius_arcmin),
+        "beam_fwhm_arcmin": float(inputs.beam.fwhm.to_value(u.arcmin)),
+        "frequency_ghz": float(inputs.beam.frequency.to_value(u.GHz)),
+        "reference_time_s": q(inputs.exposure.reference_time, u.s),
+        "reference_distance_mpc": q(inputs.exposure.reference_distance, u.Mpc),
+        "cap_s": q(r.cap, u.s), "min_exposure_s": q(r.min_exposure, u.s),
+        "objective": r.objective, "claim": r.claim,
+        "shift_radius_arcmin": float(inputs.search.shift_arcmin),
+    }
+
+
+def run(inputs: Inputs, method="piso") -> Plan:
+    """Make one plan (``piso`` or ``ranked``) from prepared inputs."""
+    if method not in METHODS:
+        raise PisoError(f"--method must be one of {', '.join(METHODS)} (or both), got {method!r}")
+    t0 = time.perf_counter()
+    budget_s = float(u.Quantity(inputs.request.time_budget).to_value(u.s))
+    select = plan_piso if method == "piso" else plan_ranked
+    placed = select(inputs.problem, inputs.search, budget_s)
+    wall = time.perf_counter() - t0
+    pointings = _pointings(inputs, placed)
+    loc, probs, r = inputs.localization, inputs.probabilities, inputs.request
+    mean, std = loc.distance_summary() if loc.is_3d else (np.nan * u.Mpc, np.nan * u.Mpc)
+    summary = {
+        "method": method,
+        "time_budget_s": budget_s,
+        "time_used_s": float(sum(p.exposure_s for p in pointings)),
+        "probability": float(sum(p.probability for p in pointings)),
+        "n_pointings": len(pointings),
+        "n_galaxies": int(sum(p.n_galaxies for p in pointings)),
+        "telescope": inputs.telescope.name,
+        "band": r.band,
+        "skymap": str(r.skymap),
+        "event": str(loc.meta.get("objid", "") or Path(str(r.skymap)).name),
+        "catalog": str(getattr(inputs.catalog, "source", "") or r.catalog),
+        "catalog_name": getattr(inputs.catalog, "name", ""),
+        "footprint_probability_2d": footprint_probability(
+            loc, [p.ra_deg for p in pointings], [p.dec_deg for p in pointings],
+            float(inputs.beam.cut_radius_arcmin)),
+        "region": {
+            "level": r.level,
+            "n_galaxies": int(len(inputs.problem)),
+            "probability": float(probs.region_probability),
+            "area_deg2": float(loc.area(r.level).to_value(u.deg**2)),
+            "volume_mpc3": float(loc.credible_volume(r.level).to_value(u.Mpc**3)) if loc.is_3d else None,
+            "distance_mean_mpc": float(mean.to_value(u.Mpc)),
+            "distance_std_mpc": float(std.to_value(u.Mpc)),
+            "is_3d": bool(loc.is_3d),
+        },
+        "settings": _settings(inputs),
+        "wall_time_s": {"prepare": inputs.prepare_s, "select": wall},
+        "piso_version": __version__,
+    }
+    summary.update(r.extra)
+    return Plan(pointings=pointings, summary=summary)
+
+
+def make_plans(request: PlanRequest, methods=("piso",)):
+    """Plans for each method from one request, sharing the prepared inputs."""
+    inputs = prepare(request)
+    return {m: run(inputs, m) for m in methods}
+
+
+def request_dict(request):
+    """A request as plain values (for logs)."""
+    return {k: str(v) for k, v in asdict(request).items()}
+
+
+_ = (CLAIMS, OBJECTIVES)
