@@ -111,7 +111,7 @@ def parse_scheme(scheme):
 
 
 def _catalog_name(catalog):
-    for attr in ("name", "path"):
+    for attr in ("source", "path", "name"):
         value = getattr(catalog, attr, None)
         if value:
             return str(value)

@@ -1,0 +1,111 @@
+"""The piso command line: the example runs, bad input ends with one line and exit 2."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from astropy.table import Table
+
+from piso.cli import main
+from piso.plan import Plan
+
+
+def run_cli(*args, cwd=None):
+    """Run ``piso`` in a subprocess (as a user would) and return (status, stdout, stderr)."""
+    proc = subprocess.run([sys.executable, "-c", "from piso.cli import entry_point; entry_point()", *args],
+                          capture_output=True, text=True, cwd=cwd, timeout=300)
+    return proc.returncode, proc.stdout, proc.stderr
+
+
+def test_example_runs_and_writes_both_formats(tmp_path):
+    status, out, err = run_cli("plan", "--example", "--method", "both", "-o", str(tmp_path / "plan.json"))
+    assert status == 0, err
+    assert "comparison" in out and "Traceback" not in err
+    doc = json.loads((tmp_path / "plan.json").read_text())
+    assert doc["summary"]["method"] == "piso"
+    for key in ("method", "time_budget_s", "time_used_s", "probability", "n_pointings", "n_galaxies",
+                "telescope", "band", "skymap", "catalog"):
+        assert key in doc["summary"]
+    first = doc["pointings"][0]
+    for key in ("ra_deg", "dec_deg", "exposure_s", "probability", "galaxies"):
+        assert key in first
+    assert set(first["galaxies"][0]) >= {"id", "ra_deg", "dec_deg", "distance_mpc", "offset_arcmin",
+                                         "beam_response", "probability"}
+    ids = {g["id"] for p in doc["pointings"] for g in p["galaxies"]}
+    assert "NGC4993" in ids  # the host of GW170817 is covered
+    ranked = Plan.read(tmp_path / "plan.ranked.json")
+    assert ranked.method == "ranked"
+    totals = [sum(g["probability"] for g in p["galaxies"]) for p in doc["pointings"]]
+    np.testing.assert_allclose(totals, [p["probability"] for p in doc["pointings"]])
+
+
+def test_ecsv_round_trip_and_units(tmp_path):
+    assert main(["plan", "--example", "-q", "-o", str(tmp_path / "plan.ecsv")]) == 0
+    t = Table.read(tmp_path / "plan.ecsv")
+    assert t["exposure_s"].unit == "s" and t["ra_deg"].unit == "deg"
+    plan = Plan.read(tmp_path / "plan.ecsv")
+    again = Plan.read(tmp_path / "plan.ecsv")
+    assert plan.probability == pytest.approx(t.meta["summary"]["probability"])
+    assert [p.n_galaxies for p in plan.pointings] == list(t["n_galaxies"])
+    assert again.n_galaxies == plan.n_galaxies
+    np.testing.assert_allclose(t["cumulative_time_s"][-1], plan.time_used_s)
+
+
+def test_no_overwrite_without_force(tmp_path):
+    out = tmp_path / "plan.json"
+    out.write_text("my notes")
+    status, _, err = run_cli("plan", "--example", "-o", str(out))
+    assert status == 2 and "exists" in err and "--force" in err
+    assert out.read_text() == "my notes"
+    status, _, _ = run_cli("plan", "--example", "-q", "-o", str(out), "--force")
+    assert status == 0 and json.loads(out.read_text())["pointings"]
+
+
+def one_line_error(status, err, *needles):
+    lines = [x for x in err.strip().splitlines() if "error" in x]
+    assert status == 2, err
+    assert "Traceback" not in err
+    assert len(lines) == 1, err
+    for needle in needles:
+        assert needle in lines[0], lines[0]
+
+
+def test_bad_inputs(tmp_path, catalogs, skymaps):
+    cat = str(catalogs / "50MGC_catalog_short.fits.gz")
+    sky = str(skymaps / "S230518hbayestar.multiorder.fits")
+    one_line_error(*run_cli("plan", str(tmp_path / "nope.fits"), "--catalog", cat)[::2], "nope.fits")
+    text = tmp_path / "notamap.fits"
+    text.write_text("hello")
+    one_line_error(*run_cli("plan", str(text), "--catalog", cat)[::2], "notamap.fits")
+    # a catalog without positions
+    bad = tmp_path / "cat.csv"
+    Table({"x": [1.0], "y": [2.0]}).write(bad)
+    one_line_error(*run_cli("plan", sky, "--catalog", str(bad))[::2], "cat.csv")
+    # NaN and negative distances
+    bad = tmp_path / "dist.csv"
+    Table({"ra": [10.0, 11.0], "dec": [1.0, 2.0], "distance": [np.nan, -5.0]}).write(bad)
+    one_line_error(*run_cli("plan", sky, "--catalog", str(bad))[::2], "dist.csv")
+    # zero and nonsense budgets
+    one_line_error(*run_cli("plan", "--example", "--time", "0h")[::2], "--time")
+    one_line_error(*run_cli("plan", "--example", "--time", "7.5 parsecs")[::2], "--time")
+    # empty region: GW170817's volume holds none of these galaxies
+    far = tmp_path / "far.csv"
+    Table({"ra": [10.0, 200.0], "dec": [1.0, 50.0], "distance": [500.0, 600.0]}).write(far)
+    one_line_error(*run_cli("plan", "--example", "--catalog", str(far))[::2], "far.csv", "mass")
+    one_line_error(*run_cli("plan", "--example", "--catalog", str(far), "--weight", "uniform")[::2], "credible volume")
+    one_line_error(*run_cli("plan", "--example", "--telescope", "hubble")[::2], "hubble")
+    one_line_error(*run_cli("plan", "--example", "--band", "Z")[::2], "Z")
+    one_line_error(*run_cli("plan", "--example", "-o", str(tmp_path / "plan.txt"))[::2], "plan.txt")
+
+
+def test_two_dimensional_map_needs_distances(skymaps, catalogs):
+    sky = str(skymaps / "bayestar_gstlal_C01.fits.gz")
+    cat = str(catalogs / "50MGC_catalog_short.fits.gz")
+    status, _, err = run_cli("plan", sky, "--catalog", cat)
+    one_line_error(status, err, "distance")
+    status, out, err = run_cli("plan", sky, "--catalog", cat, "--distance-range", "10Mpc", "50Mpc", "-q")
+    assert status == 0, err
+    assert "warning" in err and "no distance information" in err
+    assert "Traceback" not in err
