@@ -534,6 +534,23 @@ class Localization:
         self.volume_density_threshold(level)
         return self._cache[("rho", _check_level(level))][1] * u.Mpc**3
 
+    def credible_intervals(self, level=0.9):
+        """Cells of the ``level`` credible volume and each one's distance interval.
+
+        Returns
+        -------
+        cells : numpy.ndarray of int
+            Indices of the cells that hold part of the volume.
+        r_lo, r_hi : numpy.ndarray
+            The distance interval (Mpc) of the volume in each of those cells.
+        """
+        rho = self.volume_density_threshold(level)
+        _, _, _, valid = self._dist
+        cells = np.flatnonzero(valid & (self._log_peak >= np.log(rho)))
+        ra, rb, _ = self._cell_intervals(np.log(rho), cells)
+        keep = rb > ra
+        return cells[keep], ra[keep], rb[keep]
+
     def in_credible_volume(self, ra_deg, dec_deg, distance_mpc, level=0.9) -> np.ndarray:
         """Whether each point lies in the ``level`` credible volume: dP/dV(x) ≥ ρ*."""
         rho = self.volume_density_threshold(level)

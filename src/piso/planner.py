@@ -124,39 +124,40 @@ def plan_piso(problem, search: BeamSearch, budget_s):
 
     remaining = float(budget_s)
     cap = lambda: min(search.cap, remaining)  # noqa: E731
+    # Heap entries (-priority, seed, version, tier). Tier 0: an upper bound of the score;
+    # tier 1: an estimate (an earlier search, or a re-score at the old centre); tier 2: a
+    # full search with the galaxies and time left now. Only a current tier-2 entry at the
+    # top is taken; anything else that reaches the top is searched first.
     ub = search.upper_bounds(csr, prob, tau, alive, cap())
-    # heap of (-score, seed, version, tier): tier 0 = upper bound, 1 = quick search, 2 = full search
     version = np.zeros(seeds.size, np.int64)
     tier = np.zeros(seeds.size, np.int8)
-    tier_T = np.full(seeds.size, np.nan)
+    score_of = np.full(seeds.size, -np.inf)
+    T_of = np.full(seeds.size, np.nan)
     centre = np.zeros((seeds.size, 3))
     heap = [(-s, int(k), 0, 0) for k, s in enumerate(ub) if np.isfinite(s)]
     heapq.heapify(heap)
 
-    def evaluate(ks, level):
-        ks = np.unique(np.asarray(ks, dtype=np.intp))
-        if ks.size == 0:
-            return
-        s, T, c = search.evaluate(seeds[ks], [neighbours(k) for k in ks], vec, prob, tau, alive,
-                                  cap(), full=level == 2)
+    def push(ks, priority, level):
         version[ks] += 1
-        tier[ks], tier_T[ks], centre[ks] = level, T, c
-        for k, sk in zip(ks, s):
+        tier[ks] = level
+        for k, sk in zip(ks, priority):
             if np.isfinite(sk):
                 heapq.heappush(heap, (-sk, int(k), int(version[k]), level))
-            else:
-                tier[k] = 0
 
-    def demote(ks):
+    def search_full(ks):
+        ks = np.unique(np.asarray(ks, dtype=np.intp))
+        s, T, c = search.evaluate(seeds[ks], [neighbours(k) for k in ks], vec, prob, tau, alive, cap())
+        score_of[ks], T_of[ks], centre[ks] = s, T, c
+        push(ks, s, 2)
+
+    def estimate(ks, keep_old):
+        """Re-score at the old centres; the old score stays the priority if it is higher."""
         ks = np.unique(np.asarray(ks, dtype=np.intp))
         if ks.size == 0:
             return
-        bound = search.upper_bounds(csr, prob, tau, alive, cap(), rows=ks)
-        version[ks] += 1
-        tier[ks] = 0
-        for k, sk in zip(ks, bound):
-            if np.isfinite(sk):
-                heapq.heappush(heap, (-sk, int(k), int(version[k]), 0))
+        s, T = search.rescore(centre[ks], [neighbours(k) for k in ks], vec, prob, tau, alive, cap())
+        T_of[ks] = T
+        push(ks, np.maximum(s, score_of[ks]) if keep_old else s, 1)
 
     chosen = []
     batch = 64
@@ -166,46 +167,37 @@ def plan_piso(problem, search: BeamSearch, budget_s):
             heapq.heappop(heap)
             continue
         if level < 2:
-            todo = {0: [], 1: []}
-            while heap and len(todo[0]) + len(todo[1]) < batch:
+            todo = []
+            while heap and len(todo) < batch:
                 _, k, ver, level = heap[0]
                 if ver != version[k]:
                     heapq.heappop(heap)
-                    continue
-                if level == 2:
+                elif level == 2:
                     break
-                heapq.heappop(heap)
-                todo[level].append(k)
-            evaluate(todo[0] + todo[1], 2)
+                else:
+                    heapq.heappop(heap)
+                    todo.append(k)
+            search_full(todo)
             continue
         heapq.heappop(heap)
         placed = search.members(centre[k].copy(), neighbours(k), vec, prob, tau, alive, cap())
         if placed.members.size == 0 or placed.exposure_s > remaining + 1e-9:
-            demote([k])
+            estimate([k], keep_old=False)
             continue
         placed.seed = int(problem.index[seeds[k]])
         chosen.append(placed)
         alive[placed.members] = False
         remaining -= placed.exposure_s
-        # What the removal touched falls back to its (recomputed) upper bound, and so does
-        # the chosen seed if anything is left near it. A searched candidate that no longer
-        # fits in the time left is re-scored at its centre with the time left as cap, a
-        # quick-search score that a full search will improve on when it reaches the top.
+        # Candidates that shared galaxies with the chosen beam (and the chosen seed itself)
+        # are estimated again: removals mostly lower a score, and the estimate keeps the old
+        # one unless the re-score at the old centre is higher (a slow galaxy went). Those
+        # that no longer fit in the time left take the re-score with the time left as cap.
         touched = np.unique(np.concatenate(
             [gal_seeds[gal_ptr[g]:gal_ptr[g + 1]] for g in placed.members] + [[k]]))
-        touched = touched[(tier[touched] > 0) | (touched == k)]
-        demote(touched)
-        too_long = np.flatnonzero((tier > 0) & (tier_T > remaining))
-        if too_long.size and remaining >= search.tmin:
-            s, T = search.rescore(centre[too_long], [neighbours(j) for j in too_long],
-                                  vec, prob, tau, alive, cap())
-            version[too_long] += 1
-            tier[too_long], tier_T[too_long] = 1, T
-            for j, sj in zip(too_long, s):
-                if np.isfinite(sj):
-                    heapq.heappush(heap, (-sj, int(j), int(version[j]), 1))
-                else:
-                    tier[j] = 0
+        estimate(touched[(tier[touched] > 0) | (touched == k)], keep_old=True)
+        too_long = np.flatnonzero((tier > 0) & (T_of > remaining))
+        if remaining >= search.tmin:
+            estimate(too_long, keep_old=False)
     return chosen
 
 

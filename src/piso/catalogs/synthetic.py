@@ -8,7 +8,7 @@ import numpy as np
 
 from .model import GalaxyCatalog
 
-__all__ = ["synthetic_catalog"]
+__all__ = ["synthetic_catalog", "uniform_in_volume"]
 
 #: Log-normal stellar masses when no reference catalog is given:
 #: log10(M*/Msun) ~ Normal(LOG_MASS_MEAN, LOG_MASS_SIGMA).
@@ -130,3 +130,50 @@ def synthetic_catalog(
         source=f"synthetic_catalog(n={n}, seed={seed!r})",
         name=name,
     )
+
+
+def uniform_in_volume(localization, n, *, level=0.9, seed=None, mass_from=None, name="synthetic"):
+    """``n`` galaxies at constant number density inside a sky map's credible volume.
+
+    Cells are drawn in proportion to the volume of their part of the region,
+    distances with p(r) ~ r^2 inside the cell's interval, and positions
+    uniformly within the cell. The density is ``n / V``, V the credible volume.
+
+    Parameters
+    ----------
+    localization : piso.localization.Localization
+        A 3D sky map.
+    n : int
+        Number of galaxies.
+    level : float
+        Credible level of the volume.
+    seed, mass_from, name
+        As for :func:`synthetic_catalog`.
+
+    Returns
+    -------
+    GalaxyCatalog
+    """
+    import astropy_healpix as ah
+
+    rng = np.random.default_rng(seed)
+    cells, r_lo, r_hi = localization.credible_intervals(level)
+    vol = localization.pixel_area_sr[cells] * (r_hi**3 - r_lo**3) / 3
+    pick = rng.choice(cells.size, size=int(n), p=vol / vol.sum())
+    order = localization.order[cells[pick]].astype(np.int64)
+    ipix = (localization.uniq[cells[pick]].astype(np.int64) - 4 * (np.int64(1) << (2 * order)))
+    sub = 10  # sub-pixels of ~arcsec size within the cell
+    fine = 29 if order.max() + sub > 29 else int(order.max()) + sub
+    shift = 2 * (fine - order)
+    ipix_fine = (ipix << shift) + (rng.random(ipix.size) * (np.int64(1) << shift)).astype(np.int64)
+    lon, lat = ah.healpix_to_lonlat(ipix_fine, 2**fine, dx=rng.random(ipix.size),
+                                    dy=rng.random(ipix.size), order="nested")
+    u3 = rng.random(ipix.size)
+    lo3, hi3 = r_lo[pick] ** 3, r_hi[pick] ** 3
+    dist = np.cbrt(lo3 + u3 * (hi3 - lo3))
+    cat = synthetic_catalog(int(n), seed=rng, mass_from=mass_from, name=name)
+    cat.ra_deg = lon.to_value(u.deg) % 360.0
+    cat.dec_deg = lat.to_value(u.deg)
+    cat.distance_mpc = dist
+    cat.source = f"{name}: {int(n)} galaxies uniform in the {level:.0%} volume of {localization.path}"
+    return cat
