@@ -1,0 +1,252 @@
+"""Timelines on the real sky: VLA, a GW170817-like field, December 2026."""
+
+from itertools import pairwise
+
+import astropy.units as u
+import numpy as np
+import pytest
+from astropy.coordinates import AltAz, SkyCoord, get_sun
+from astropy.time import Time
+
+from piso.plan import GALAXY_FIELDS, Plan, Pointing
+from piso.schedule import ScheduleSettings, observable_mask, schedule_plan
+from piso.telescopes import get_telescope
+from piso.visibility import rise_set
+
+VLA = get_telescope("vla")
+RA0, DEC0 = 197.45, -23.38
+START = Time("2026-12-14T11:00:00")  # 10:00 UTC is before the field rises (10:43)
+MS = 1e-3
+
+
+def _pointing(name, ra, dec, exposure=240.0, probability=0.01):
+    gal = {k: np.array([]) for k in GALAXY_FIELDS}
+    gal["id"] = np.array([], dtype=str)
+    return Pointing(name, float(ra), float(dec), float(exposure), probability, probability, gal,
+                    extra={"note": "kept"})
+
+
+def make_plan(n=20, method="piso", extra=(), seed=0, exposure=240.0):
+    rng = np.random.default_rng(seed)
+    pts = [_pointing(f"P{i:02d}", RA0 + rng.uniform(-4, 4), DEC0 + rng.uniform(-4, 4), exposure,
+                     0.05 - 0.002 * i) for i in range(n)]
+    pts += [_pointing(name, ra, dec, exposure, 1e-3) for name, ra, dec in extra]
+    return Plan(pts, {"method": method, "budget_s": 3600.0, "band": "S"})
+
+
+def _sun_radec(t):
+    s = get_sun(t)
+    return s.ra.deg, s.dec.deg
+
+
+SUN_RA, SUN_DEC = _sun_radec(START)
+EXTRA = [("SOUTH", RA0, -70.0), ("SUN", SUN_RA + 1.0, SUN_DEC)]
+
+
+def _utc(text):
+    return Time(text, format="isot", scale="utc")
+
+
+def _astropy_altaz(ra, dec, times):
+    frame = AltAz(obstime=times, location=VLA.location)
+    c = SkyCoord(ra * u.deg, dec * u.deg).transform_to(frame)
+    return c.az.deg, c.alt.deg
+
+
+@pytest.fixture(scope="module")
+def schedules():
+    plan = make_plan(extra=EXTRA)
+    out = {}
+    for sib in (True, False):
+        out[sib] = schedule_plan(plan, VLA, ScheduleSettings(start=START, slew_in_budget=sib),
+                                 budget_s=3600 * u.s)
+    return plan, out
+
+
+def test_field_is_up_at_start():
+    _, el = _astropy_altaz(RA0, DEC0, START)
+    assert el > VLA.elevation_limit.to_value(u.deg)
+
+
+@pytest.mark.parametrize("sib", [True, False])
+def test_timeline_is_consistent(schedules, sib):
+    _, plan = schedules
+    plan = plan[sib]
+    pts = plan.pointings
+    assert len(pts) >= 10
+    assert _utc(pts[0].extra["start_utc"]) == START or (
+        abs((_utc(pts[0].extra["start_utc"]) - START).sec - pts[0].extra["slew_s"]
+            - pts[0].extra["wait_s"]) < MS)
+    assert pts[0].extra["slew_deg"] == 0 and pts[0].extra["slew_s"] == 0
+    for prev, p in pairwise(pts):
+        gap = (_utc(p.extra["start_utc"]) - _utc(prev.extra["stop_utc"])).sec
+        assert gap == pytest.approx(p.extra["slew_s"] + p.extra["wait_s"], abs=MS)
+    for p in pts:
+        dur = (_utc(p.extra["stop_utc"]) - _utc(p.extra["start_utc"])).sec
+        assert dur == pytest.approx(p.exposure_s, abs=MS)
+        assert p.extra["note"] == "kept"
+    assert plan.summary["end_utc"] == pts[-1].extra["stop_utc"]
+    assert plan.summary["total_slew_s"] == pytest.approx(sum(p.extra["slew_s"] for p in pts))
+
+
+@pytest.mark.parametrize("sib", [True, False])
+def test_slews_follow_the_cable_wrap(schedules, sib):
+    """Each slew_s is SlewModel.slew_time from where the last scan ended."""
+    _, plan = schedules
+    model = VLA.slew_model()
+    pts = plan[sib].pointings
+    for p in pts:
+        for key in ("az_start_deg", "az_end_deg"):
+            assert model.az_min <= p.extra[key] <= model.az_max
+    for prev, p in pairwise(pts):
+        t, az = model.slew_time(prev.extra["az_end_deg"], prev.extra["el_end_deg"],
+                                p.extra["az_start_deg"], p.extra["el_start_deg"])
+        assert p.extra["slew_s"] == pytest.approx(t, abs=0.05)
+        assert az == pytest.approx(p.extra["az_start_deg"], abs=1e-3)
+
+
+@pytest.mark.parametrize("sib", [True, False])
+def test_elevation_above_limit_during_every_scan(schedules, sib):
+    _, plan = schedules
+    limit = VLA.elevation_limit.to_value(u.deg)
+    for p in plan[sib].pointings:
+        t0, t1 = _utc(p.extra["start_utc"]), _utc(p.extra["stop_utc"])
+        times = t0 + (t1 - t0) * np.linspace(0, 1, 5)
+        az, el = _astropy_altaz(p.ra_deg, p.dec_deg, times)
+        assert np.all(el >= limit)
+        # the reported az/el agree with astropy's AltAz to 1 arcmin
+        assert p.extra["el_start_deg"] == pytest.approx(el[0], abs=1 / 60)
+        assert p.extra["el_end_deg"] == pytest.approx(el[-1], abs=1 / 60)
+        for key, a in (("az_start_deg", az[0]), ("az_end_deg", az[-1])):
+            d = (p.extra[key] - a + 180) % 360 - 180
+            assert abs(d) * np.cos(np.radians(el[0])) < 1 / 60
+
+
+def test_budget_both_modes(schedules):
+    _, plan = schedules
+    budget = 3600.0
+    wall = plan[True].summary
+    assert wall["slew_in_budget"] is True
+    used = wall["total_exposure_s"] + wall["total_slew_s"] + wall["idle_s"]
+    assert used <= budget + MS
+    assert (_utc(wall["end_utc"]) - _utc(wall["start_utc"])).sec <= budget + MS
+    apart = plan[False].summary
+    assert apart["slew_in_budget"] is False
+    assert apart["total_exposure_s"] + apart["idle_s"] <= budget + MS
+    assert apart["total_exposure_s"] >= wall["total_exposure_s"]
+    # 15 x 240 s fill the hour with slews outside it; inside it, fewer fit
+    assert apart["total_exposure_s"] == pytest.approx(budget)
+    assert wall["n_scheduled"] < apart["n_scheduled"]
+    for s in (wall, apart):
+        assert s["left_out"].get("budget spent", 0) > 0
+        assert s["time_freed_s"] == pytest.approx(240.0 * len(s["left_out_pointings"]))
+        assert s["n_scheduled"] + len(s["left_out_pointings"]) == 22
+        assert s["band"] == "S" and s["method"] == "piso"  # other keys kept
+
+
+def test_unobservable_reported(schedules):
+    _, plan = schedules
+    s = plan[True].summary
+    assert s["left_out"]["unobservable: below declination limit"] == 1
+    assert s["left_out"]["unobservable: never rises"] == 1  # not within the block
+    why = {d["name"]: d["reason"] for d in s["left_out_pointings"]}
+    assert why["SOUTH"] == "unobservable: below declination limit"
+    assert why["SUN"] == "unobservable: never rises"
+    names = {p.name for p in plan[True].pointings}
+    assert not names & {"SOUTH", "SUN"}
+
+
+def test_sun_too_close():
+    # the Sun's neighbourhood rises at ~14 UTC, inside a 5 h block
+    plan = make_plan(n=2, extra=EXTRA[1:])
+    out = schedule_plan(plan, VLA, ScheduleSettings(start=START), budget_s=5 * 3600)
+    assert out.summary["left_out"] == {"unobservable: sun too close": 1}
+    assert [d["name"] for d in out.summary["left_out_pointings"]] == ["SUN"]
+
+
+def test_nnls_first_sets_first_and_beats_rank_order():
+    plan = make_plan(n=20, seed=4)
+    kw = {"budget_s": 6 * 3600}
+    piso = schedule_plan(plan, VLA, ScheduleSettings(start=START, order_by="sky"), **kw)
+    rank = schedule_plan(plan, VLA, ScheduleSettings(start=START), keep_order=True, **kw)
+    assert len(piso.pointings) == len(rank.pointings) == 20
+    assert piso.summary["ordering"] == "nnls" and rank.summary["ordering"] == "rank"
+    assert [p.name for p in rank.pointings] == [p.name for p in plan.pointings]
+    assert piso.summary["total_slew_deg"] < 0.6 * rank.summary["total_slew_deg"]
+    vis = rise_set(VLA, [p.ra_deg for p in plan.pointings], [p.dec_deg for p in plan.pointings],
+                   START)
+    first = plan.pointings[int(np.argmin(vis.set.jd))].name
+    assert piso.pointings[0].name == first
+
+
+def test_ranked_plan_keeps_rank_order_skipping_unobservable():
+    plan = make_plan(n=12, method="ranked", extra=EXTRA)
+    plan.pointings.insert(3, plan.pointings.pop())  # the Sun one among the ranks
+    out = schedule_plan(plan, VLA, ScheduleSettings(start=START), budget_s=2 * 3600)
+    got = [p.name for p in out.pointings]
+    want = [p.name for p in plan.pointings if p.name not in ("SOUTH", "SUN")]
+    assert got == want[:len(got)] and len(got) >= 10
+
+
+def test_waits_for_rise_and_drops_what_sets():
+    rise = rise_set(VLA, RA0, DEC0, Time("2026-12-14T09:00:00")).rise
+    plan = make_plan(n=0, extra=[("A", RA0, DEC0), ("B", RA0 + 0.5, DEC0)])
+    start = rise - 20 * u.min
+    out = schedule_plan(plan, VLA, ScheduleSettings(start=start), budget_s=3600)
+    first = out.pointings[0]
+    assert first.extra["wait_s"] > 0
+    assert abs((_utc(first.extra["start_utc"]) - start).sec - first.extra["wait_s"]) < MS
+    assert out.summary["idle_s"] >= first.extra["wait_s"]
+    _, el = _astropy_altaz(first.ra_deg, first.dec_deg, _utc(first.extra["start_utc"]))
+    assert el >= VLA.elevation_limit.to_value(u.deg) - 1 / 60  # refraction-free model, 1'
+    no_wait = schedule_plan(plan, VLA, ScheduleSettings(start=start, rise_wait=False),
+                            budget_s=3600)
+    assert no_wait.pointings == [] and no_wait.summary["left_out"] == {
+        "unobservable: not up at start": 2}
+    # a block that starts 6 min before the field sets: one 240 s scan fits
+    set_t = rise_set(VLA, RA0, DEC0, START).set
+    near = make_plan(n=0, extra=[(f"L{i}", RA0 + 0.2 * i, DEC0) for i in range(3)])
+    late = schedule_plan(near, VLA,
+                         ScheduleSettings(start=set_t - 6 * u.min), budget_s=3600)
+    assert late.summary["left_out"] == {"sets before it can be observed": 2}
+    assert [p.name for p in late.pointings] == ["L0"]  # the first to set goes first
+    for p in late.pointings:
+        assert _utc(p.extra["stop_utc"]) <= _utc(p.extra["set_utc"])
+
+
+def test_initial_position_slew():
+    plan = make_plan(n=5)
+    out = schedule_plan(plan, VLA, ScheduleSettings(start=START, initial_az=0 * u.deg,
+                                                    initial_el=90 * u.deg), budget_s=3600)
+    first = out.pointings[0].extra
+    assert first["slew_s"] > 60  # from the zenith down to ~15 deg elevation
+    assert (_utc(first["start_utc"]) - START).sec == pytest.approx(first["slew_s"], abs=MS)
+    t, _ = VLA.slew_model().slew_time(0.0, 90.0, first["az_start_deg"], first["el_start_deg"])
+    assert first["slew_s"] == pytest.approx(t, abs=0.05)
+
+
+def test_observable_mask():
+    mask = observable_mask(VLA, [RA0, RA0, SUN_RA], [DEC0, -70.0, SUN_DEC], START,
+                           START + 2 * u.h, min_duration=240 * u.s)
+    assert mask.tolist() == [True, False, False]
+
+
+@pytest.mark.parametrize("suffix", [".json", ".ecsv"])
+def test_round_trip_keeps_schedule_fields(schedules, tmp_path, suffix):
+    _, plan = schedules
+    plan = plan[True]
+    path = tmp_path / f"plan{suffix}"
+    plan.write(path)
+    back = Plan.read(path)
+    assert [p.name for p in back.pointings] == [p.name for p in plan.pointings]
+    keys = ("start_utc", "stop_utc", "lst_start_h", "slew_deg", "slew_s", "az_start_deg",
+            "el_start_deg", "az_end_deg", "el_end_deg", "set_utc", "wait_s")
+    for a, b in zip(plan.pointings, back.pointings):
+        for k in keys:
+            if isinstance(a.extra[k], str):
+                assert str(b.extra[k]) == a.extra[k]
+            else:
+                assert float(b.extra[k]) == pytest.approx(a.extra[k], rel=1e-12, abs=1e-12)
+    for k in ("start_utc", "end_utc", "total_slew_deg", "total_slew_s", "slew_in_budget",
+              "idle_s", "left_out", "left_out_pointings", "time_freed_s"):
+        assert back.summary[k] == plan.summary[k]
