@@ -147,7 +147,7 @@ class BeamSearch:
         if self.claim not in CLAIMS:
             raise PisoError(f"--claim must be one of {', '.join(CLAIMS)}, got {self.claim!r}")
         self.cut_arcmin = float(self.beam.cut_radius_arcmin)
-        self._cut_chord2 = float(chord_of_arcmin(self.cut_arcmin)) ** 2
+        self._cut2 = self.cut_arcmin**2
         shift = self.cut_arcmin if self.shift_radius is None else float(
             u.Quantity(self.shift_radius).to_value(u.arcmin))
         if shift < 0:
@@ -164,26 +164,28 @@ class BeamSearch:
 
     # -- scoring -----------------------------------------------------------------------------
     def _score(self, centres, nb, nb_ok, caps, vec, prob, tau):
-        """Score centres (B,M,3) against neighbours ``nb`` (B,N) -> score, T, t_threshold (B,M)."""
-        g = vec[nb]
-        chord2 = 2 - 2 * np.einsum("bmk,bnk->bmn", centres, g)
-        np.maximum(chord2, 0, out=chord2)
-        inside = (chord2 <= self._cut_chord2) & nb_ok[:, None, :]
-        # angle from chord: theta = 2 asin(c/2) = c (1 + c^2/24 + ...), exact to 1e-9 here
-        theta = np.sqrt(chord2) * (1 + chord2 / 24) / _ARCMIN
-        resp = np.where(inside, self.beam.response_arcmin(np.where(inside, theta, 0.0)), 0.0)
+        """Score centres (B,M,3) against neighbours ``nb`` (B,N), exactly -> score, T, t_threshold (B,M)."""
+        chord2 = np.maximum(2 - 2 * np.einsum("bmk,bnk->bmn", centres, vec[nb]), 0)
+        # theta = 2 asin(c/2), so theta^2 = c^2 (1 + c^2/12 + ...): exact to 1e-9 at these angles
+        theta2 = chord2 * (1 + chord2 / 12) / _ARCMIN**2
+        return self._score_theta2(theta2, nb_ok, tau[nb], prob[nb], caps)
+
+    def _score_theta2(self, theta2, nb_ok, tau_nb, p_nb, caps):
+        """Score from squared offsets (B,M,N) in arcmin^2 of each neighbour from each centre."""
+        inside = (theta2 <= self._cut2) & nb_ok[:, None, :]
+        resp = np.where(inside, self.beam.response_arcmin(np.sqrt(np.where(inside, theta2, 0))), 0)
         with np.errstate(divide="ignore", invalid="ignore"):
-            t = np.ceil(tau[nb][:, None, :] / resp**2)
+            t = np.ceil(tau_nb[:, None, :] / (resp * resp))
         ok = inside & (resp > 0) & (t <= caps[:, None, None])
-        t = np.where(ok, t, np.inf)
         weight = resp if self.objective != "rate-unweighted" else 1.0
-        pw = np.where(ok, prob[nb][:, None, :] * weight, 0.0)
+        pw = np.where(ok, p_nb[:, None, :] * weight, 0.0)
         if self.claim == "all":
             tmax = np.max(np.where(ok, t, -np.inf), axis=-1)
             T = np.maximum(self.tmin, tmax)
             score = self._objective(pw.sum(-1), T)
             score = np.where(np.isfinite(tmax), score, -np.inf)
             return score, T, tmax
+        t = np.where(ok, t, np.inf)
         order = np.argsort(t, axis=-1)
         ts = np.take_along_axis(t, order, -1)
         P = np.cumsum(np.take_along_axis(pw, order, -1), axis=-1)
@@ -294,6 +296,12 @@ class BeamSearch:
         return score, T, centres
 
     def _evaluate_batch(self, seeds, live, n, vec, prob, tau, cap, full):
+        """Search a batch in the gnomonic plane of each seed (arcmin, float32).
+
+        Offsets in that plane differ from angles on the sky by a relative
+        :math:`O(\rho^2)`, below 1e-4 within a neighbourhood; the chosen beam is
+        evaluated exactly on the sphere by :meth:`members`.
+        """
         B = len(seeds)
         nb = np.zeros((B, n), dtype=np.intp)
         nb_ok = np.zeros((B, n), dtype=bool)
@@ -303,47 +311,51 @@ class BeamSearch:
         caps = np.full(B, cap)
         seed_vec = vec[seeds]
         east, north = _tangent_basis(seed_vec)
-        r = self.shift_arcmin * _ARCMIN
-        if full:
-            grid = (seed_vec[:, None, :] + r * (self._grid[None, :, 0, None] * east[:, None, :]
-                                                + self._grid[None, :, 1, None] * north[:, None, :]))
-            grid /= np.linalg.norm(grid, axis=-1, keepdims=True)
-        else:
-            grid = seed_vec[:, None, :]
+        g = vec[nb]
+        w = np.einsum("bnk,bk->bn", g, seed_vec)
+        gx = (np.einsum("bnk,bk->bn", g, east) / w / _ARCMIN).astype(np.float32)
+        gy = (np.einsum("bnk,bk->bn", g, north) / w / _ARCMIN).astype(np.float32)
+        tau_nb, p_nb = tau[nb], prob[nb]
+        r = self.shift_arcmin
+
+        def score(cx, cy):
+            theta2 = np.square(cx[:, :, None] - gx[:, None, :]) + np.square(cy[:, :, None] - gy[:, None, :])
+            return self._score_theta2(theta2, nb_ok, tau_nb, p_nb, caps)
+
+        grid = (r * self._grid if full else np.zeros((1, 2))).astype(np.float32)
+        cx = np.repeat(grid[None, :, 0], B, axis=0)
+        cy = np.repeat(grid[None, :, 1], B, axis=0)
         # nearby galaxies within the shift radius as centres (closest first), padded with the seed
-        n_gal = self.galaxy_centres if full else self.quick_centres - 1
-        gal = np.repeat(seed_vec[:, None, :], n_gal, axis=1)
-        if n_gal and n > 0:
-            sep = separation_arcmin(vec[nb], seed_vec[:, None, :])
-            sep = np.where(nb_ok & (sep <= self.shift_arcmin), sep, np.inf)
-            k = min(n_gal, n)
-            pick = np.argsort(sep, axis=1)[:, :k]
-            picked = np.take_along_axis(nb, pick, 1)
-            valid = np.isfinite(np.take_along_axis(sep, pick, 1))
-            gal[:, :k] = np.where(valid[..., None], vec[picked], seed_vec[:, None, :])
-        cand = np.concatenate([grid, gal], axis=1)
-        s, T, _ = self._score(cand, nb, nb_ok, caps, vec, prob, tau)
-        best = np.argmax(s, axis=1)
+        n_gal = min(self.galaxy_centres if full else self.quick_centres - 1, n)
+        if n_gal:
+            rho = np.where(nb_ok, np.hypot(gx, gy), np.inf)
+            pick = np.argsort(rho, axis=1)[:, :n_gal]
+            valid = np.take_along_axis(rho, pick, 1) <= r
+            cx = np.concatenate([cx, np.where(valid, np.take_along_axis(gx, pick, 1), 0)], axis=1)
+            cy = np.concatenate([cy, np.where(valid, np.take_along_axis(gy, pick, 1), 0)], axis=1)
+        s, T, _ = score(cx, cy)
         rows = np.arange(B)
-        c = cand[rows, best]
+        best = np.argmax(s, axis=1)
+        bx, by = cx[rows, best], cy[rows, best]
         s_best, T_best = s[rows, best], T[rows, best]
         # pattern search: 8 directions, step halving
         h = 0.5 * self.grid_step * r
         ang = np.arange(8) * np.pi / 4
-        dirs = np.stack([np.cos(ang), np.sin(ang)], axis=1)
+        dx, dy = np.cos(ang).astype(np.float32), np.sin(ang).astype(np.float32)
         for _ in range(self.refine_levels if (r > 0 and full) else 0):
-            trial = c[:, None, :] + h * (dirs[None, :, 0, None] * east[:, None, :]
-                                         + dirs[None, :, 1, None] * north[:, None, :])
-            trial /= np.linalg.norm(trial, axis=-1, keepdims=True)
-            st, Tt, _ = self._score(trial, nb, nb_ok, caps, vec, prob, tau)
-            far = separation_arcmin(trial, seed_vec[:, None, :]) > self.shift_arcmin
-            st = np.where(far, -np.inf, st)
+            tx = bx[:, None] + h * dx[None, :]
+            ty = by[:, None] + h * dy[None, :]
+            st, Tt, _ = score(tx, ty)
+            st = np.where(np.hypot(tx, ty) > r, -np.inf, st)
             j = np.argmax(st, axis=1)
             better = st[rows, j] > s_best
-            c = np.where(better[:, None], trial[rows, j], c)
+            bx = np.where(better, tx[rows, j], bx)
+            by = np.where(better, ty[rows, j], by)
             T_best = np.where(better, Tt[rows, j], T_best)
             s_best = np.where(better, st[rows, j], s_best)
             h *= 0.5
+        c = seed_vec + _ARCMIN * (bx[:, None] * east + by[:, None] * north)
+        c /= np.linalg.norm(c, axis=1, keepdims=True)
         return s_best, T_best, c
 
     def rescore(self, centres, neighbours, vec, prob, tau, alive, cap):
