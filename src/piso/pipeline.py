@@ -20,8 +20,8 @@ from .placement import CLAIMS, OBJECTIVES, BeamSearch
 from .plan import Plan, Pointing
 from .planner import METHODS, Problem, plan_piso, plan_ranked
 
-__all__ = ["PlanRequest", "Inputs", "prepare", "run", "make_plans", "example_paths",
-           "footprint_probability"]
+__all__ = ["PlanRequest", "Inputs", "prepare", "run", "observe", "resolve_start", "make_plans",
+           "example_paths", "footprint_probability"]
 
 
 def example_paths():
@@ -207,21 +207,33 @@ def _settings(inputs):
     }
 
 
-def run(inputs: Inputs, method="piso") -> Plan:
-    """Make one plan (``piso`` or ``ranked``) from prepared inputs."""
+def run(inputs: Inputs, method="piso", *, problem=None, budget_s=None) -> Plan:
+    """Make one plan (``piso`` or ``ranked``) from prepared inputs.
+
+    ``problem`` (default: all galaxies of the region) and ``budget_s`` (default:
+    the request's time) let :func:`observe` plan on the observable galaxies with
+    the time left after slews.
+    """
     if method not in METHODS:
         raise PisoError(f"--method must be one of {', '.join(METHODS)} (or both), got {method!r}")
     t0 = time.perf_counter()
-    budget_s = float(u.Quantity(inputs.request.time_budget).to_value(u.s))
+    if budget_s is None:
+        budget_s = float(u.Quantity(inputs.request.time_budget).to_value(u.s))
     select = plan_piso if method == "piso" else plan_ranked
-    placed = select(inputs.problem, inputs.search, budget_s)
+    sub = inputs.problem if problem is None else problem
+    placed = select(sub, inputs.search, budget_s)
+    if problem is not None:  # members index the sub-problem: map them to the region's rows
+        lookup = np.searchsorted(inputs.problem.index, sub.index)
+        for b in placed:
+            b.members = lookup[b.members]
     wall = time.perf_counter() - t0
     pointings = _pointings(inputs, placed)
     loc, probs, r = inputs.localization, inputs.probabilities, inputs.request
     mean, std = loc.distance_summary() if loc.is_3d else (np.nan * u.Mpc, np.nan * u.Mpc)
     summary = {
         "method": method,
-        "time_budget_s": budget_s,
+        "time_budget_s": float(u.Quantity(inputs.request.time_budget).to_value(u.s)),
+        "selection_budget_s": float(budget_s),
         "time_used_s": float(sum(p.exposure_s for p in pointings)),
         "probability": float(sum(p.probability for p in pointings)),
         "n_pointings": len(pointings),
@@ -251,6 +263,88 @@ def run(inputs: Inputs, method="piso") -> Plan:
     }
     summary.update(r.extra)
     return Plan(pointings=pointings, summary=summary)
+
+
+def resolve_start(text, inputs):
+    """The block's start time from ``now``, ``auto`` or an ISO/astropy time string.
+
+    ``auto`` is now if at least half of the region's galaxy probability is up
+    now, else the next time it is (:func:`piso.visibility.next_time_up`).
+    """
+    from astropy.time import Time
+
+    from .visibility import next_time_up
+
+    if text is None or str(text).lower() in ("now", "auto"):
+        now = Time.now()
+        if text is None or str(text).lower() == "now":
+            return now, "now"
+        pr = inputs.problem
+        cat = inputs.catalog
+        ra, dec = cat.ra_deg[pr.index], cat.dec_deg[pr.index]
+        try:
+            start = next_time_up(inputs.telescope, ra, dec, pr.prob, now, min_fraction=0.5)
+        except PisoError as exc:
+            import warnings
+
+            from .errors import PisoWarning
+
+            warnings.warn(f"{exc}; the block starts now", PisoWarning, stacklevel=2)
+            return now, "now (the region is never up)"
+        return (now, "now (the region is up)") if start - now < 1 * u.min else (
+            start, "the next time half of the region's probability is up")
+    try:
+        return Time(str(text), scale="utc"), "given"
+    except ValueError:
+        raise PisoError(f"--start: cannot read {text!r} as a time (e.g. 2026-12-14T03:00 UTC, now, auto)") from None
+
+
+def observe(inputs: Inputs, method, settings, *, iterations=4) -> Plan:
+    """Plan and schedule one block: only observable galaxies, slews inside the budget if asked.
+
+    Galaxies that cannot be observed at all in the block (declination limit,
+    never above the elevation limit, Sun) are removed first. Then the plan is
+    made, ordered and timed (:func:`piso.schedule.schedule_plan`); when slews
+    count in the budget, the selection budget is reduced by the slew and idle
+    time of the last schedule and the plan made again, keeping the schedule
+    that covers the most probability.
+    """
+    from astropy.time import TimeDelta
+
+    from .schedule import schedule_plan
+
+    block = float(u.Quantity(inputs.request.time_budget).to_value(u.s))
+    pr, cat = inputs.problem, inputs.catalog
+    ra, dec = cat.ra_deg[pr.index], cat.dec_deg[pr.index]
+    from .schedule import observable_mask
+
+    ok = observable_mask(inputs.telescope, ra, dec, settings.start, settings.start + TimeDelta(block, format="sec"),
+                         min_duration=inputs.exposure.minimum_s)
+    sub = Problem(index=pr.index[ok], vec=pr.vec[ok], prob=pr.prob[ok], distance_mpc=pr.distance_mpc[ok])
+    unobservable = {"n_galaxies": int(np.count_nonzero(~ok)), "probability": float(pr.prob[~ok].sum())}
+    best, budget = None, block
+    for _ in range(iterations):
+        plan = run(inputs, method, problem=sub, budget_s=budget)
+        sched = schedule_plan(plan, inputs.telescope, settings, budget_s=block, keep_order=method == "ranked")
+        sched.summary["unobservable_galaxies"] = unobservable
+        if best is None or sched.summary["scheduled_probability"] > best.summary["scheduled_probability"]:
+            best = sched
+        overhead = sched.summary["total_slew_s"] * settings.slew_in_budget + sched.summary.get("idle_s", 0.0)
+        cut = sum(v for k, v in sched.summary.get("left_out", {}).items() if k.startswith(("budget", "sets")))
+        new_budget = block - overhead
+        if not cut or new_budget >= budget or new_budget < inputs.exposure.minimum_s:
+            break
+        budget = new_budget
+    s = best.summary
+    pts = best.pointings
+    s["probability"] = float(sum(p.probability for p in pts))
+    s["n_pointings"] = len(pts)
+    s["n_galaxies"] = int(sum(p.n_galaxies for p in pts))
+    s["time_used_s"] = float(sum(p.exposure_s for p in pts))
+    s["footprint_probability_2d"] = footprint_probability(
+        inputs.localization, [p.ra_deg for p in pts], [p.dec_deg for p in pts],
+        float(inputs.beam.cut_radius_arcmin))
+    return best
 
 
 def make_plans(request: PlanRequest, methods=("piso",)):

@@ -1,10 +1,12 @@
 """``piso plan``: galaxy-targeted pointings, their times and order for one GW event."""
 
+import argparse
 import sys
 
 import astropy.units as u
 
 from ..errors import PisoError
+from ..fileio import write_files
 from ._options import Formatter, quantity
 
 DESCRIPTION = """\
@@ -73,9 +75,23 @@ def add_parser(sub):
                    help="all: a beam claims every galaxy it can reach (paper); best: only those worth their time")
     s.add_argument("--shift-radius", type=quantity(u.arcmin, "--shift-radius"),
                    help="largest shift of a beam centre from its seed galaxy (default: the cut radius)")
+    b = p.add_argument_group("observing block")
+    b.add_argument("--start", default="auto",
+                   help="block start: an ISO time in UTC (2026-12-14T03:00), 'now', or 'auto' = now if "
+                        "half of the region's probability is up, else the next time it is")
+    b.add_argument("--no-schedule", action="store_true",
+                   help="only choose the pointings (no order, visibility or slews)")
+    b.add_argument("--slew-in-budget", action=argparse.BooleanOptionalAction, default=True,
+                   help="count slews (and waits) inside --time, as a real block does; "
+                        "--no-slew-in-budget is the paper's accounting (slews on top)")
+    b.add_argument("--order-by", default="time", choices=["time", "sky"],
+                   help="minimise slew seconds (az/el rates) or degrees on the sky (the paper's figure)")
     o = p.add_argument_group("output")
     o.add_argument("-o", "--output", help="plan file, .ecsv or .json (with --method both the "
                    "ranked plan goes to NAME.ranked.SUFFIX)")
+    o.add_argument("--export", nargs=2, action="append", metavar=("FORMAT", "PATH"), default=[],
+                   help="also write the schedule for the telescope: vla-opt (SCT source list), "
+                        "meerkat-astrokat (YAML + CSV), atca-sched (.sch), atca-mosaic (.mos), csv, json, ecsv")
     o.add_argument("--force", action="store_true", help="overwrite existing output files")
     o.add_argument("-q", "--quiet", action="store_true", help="print only the summary")
     p.set_defaults(run=run)
@@ -124,27 +140,60 @@ def _outputs(path, methods):
 
 
 def run(args):
-    from ..pipeline import prepare, run as run_method
-    from .report import print_plan, print_comparison
+    from ..pipeline import observe, prepare, resolve_start, run as run_method
+    from .report import print_comparison, print_plan
 
     methods = ["piso", "ranked"] if args.method == "both" else [args.method]
     outputs = _outputs(args.output, methods)
-    for path in outputs.values():  # refuse before the work, not after
+    exports = _exports(args.export, methods, args.no_schedule)
+    for path in list(outputs.values()) + [p for _, p in exports]:  # refuse before the work, not after
         if path.exists() and not args.force:
             raise PisoError(f"{path} exists; use --force to overwrite")
         if not path.parent.is_dir():
             raise PisoError(f"folder {path.parent} does not exist (for {path})")
     inputs = prepare(request_from_args(args))
-    plans = {m: run_method(inputs, m) for m in methods}
     out = sys.stdout
-    if len(plans) == 1:
-        print_plan(plans[methods[0]], out, pointings=not args.quiet)
+    if args.no_schedule:
+        plans = {m: run_method(inputs, m) for m in methods}
     else:
-        for m in methods:
-            if not args.quiet:
-                print_plan(plans[m], out, pointings=True, summary=False)
+        from ..schedule import ScheduleSettings
+
+        start, how = resolve_start(args.start, inputs)
+        print(f"# block starts {start.utc.isot[:19]} UTC ({how}), {args.time.to(u.h):.2f} long", file=out)
+        settings = ScheduleSettings(start=start, slew_in_budget=args.slew_in_budget, order_by=args.order_by)
+        plans = {m: observe(inputs, m, settings) for m in methods}
+    for m in methods:
+        if not args.quiet:
+            print_plan(plans[m], out, pointings=True, summary=len(methods) == 1)
+        elif len(methods) == 1:
+            print_plan(plans[m], out, pointings=False)
+    if len(methods) > 1:
         print_comparison(plans, out)
+    # render everything first, so that a format that refuses the plan leaves no file behind
+    texts = {}
+    if exports:
+        from ..export import render_schedule, schedule_table
+
+        table = schedule_table(plans[methods[0]])
+        for fmt, path in exports:
+            texts.update(render_schedule(table, fmt, path))
     for m, path in outputs.items():
-        plans[m].write(path, force=args.force)
-        print(f"wrote {path}", file=out)
+        texts[path] = plans[m].to_json() if path.suffix.lower() == ".json" else plans[m].to_ecsv()
+    for written in write_files(texts, force=args.force):
+        print(f"wrote {written}", file=out)
     return 0
+
+
+def _exports(pairs, methods, no_schedule):
+    from pathlib import Path
+
+    from ..export import FORMATS
+
+    out = []
+    for fmt, path in pairs:
+        if fmt not in FORMATS:
+            raise PisoError(f"--export: unknown format {fmt!r}; choose from {', '.join(sorted(FORMATS))}")
+        if no_schedule and fmt not in ("csv", "json", "ecsv"):
+            raise PisoError(f"--export {fmt} needs a schedule: drop --no-schedule")
+        out.append((fmt, Path(path)))
+    return out

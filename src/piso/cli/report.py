@@ -28,25 +28,45 @@ def summary_rows(plan):
         ("2D probability in beams", f"{s.get('footprint_probability_2d', float('nan')):.4f}"),
         ("time on source", f"{_fmt_time(s.get('time_used_s', 0))} of {_fmt_time(s.get('time_budget_s', 0))}"),
     ]
+    if "start_utc" in s:
+        rows.append(("block", f"{str(s['start_utc'])[:19]} to {str(s.get('end_utc', ''))[:19]} UTC; "
+                              f"slews {'inside' if s.get('slew_in_budget') else 'outside'} the budget"))
     if "total_slew_deg" in s:
-        rows.append(("total slew", f"{s['total_slew_deg']:.1f} deg, {_fmt_time(s.get('total_slew_s', 0))}"))
+        rows.append(("total slew", f"{s['total_slew_deg']:.1f} deg, {_fmt_time(s.get('total_slew_s', 0))}"
+                                   f"; idle {_fmt_time(s.get('idle_s', 0))}"))
+    unobs = s.get("unobservable_galaxies")
+    if unobs and unobs.get("n_galaxies"):
+        rows.append(("not observable", f"{unobs['n_galaxies']} galaxies of the region (probability "
+                                       f"{unobs['probability']:.4f}) cannot be observed in this block"))
     if s.get("left_out"):
-        rows.append(("left out", ", ".join(f"{k}: {v}" for k, v in s["left_out"].items())))
+        rows.append(("pointings left out", ", ".join(f"{k}: {v}" for k, v in s["left_out"].items())))
     return rows
 
 
 def print_plan(plan, out, *, pointings=True, summary=True):
-    """Pointings (one line each) and the summary."""
+    """Pointings (one line each, in observing order once scheduled) and the summary."""
     s = plan.summary
     if pointings:
-        print(f"# {s.get('method', '').upper()} plan: {len(plan.pointings)} pointings", file=out)
-        print(f"{'name':6s} {'RA (deg)':>10s} {'Dec (deg)':>10s} {'time (s)':>9s} {'galaxies':>8s} "
-              f"{'prob':>9s} {'cum. prob':>9s}", file=out)
+        scheduled = bool(plan.pointings) and "start_utc" in plan.pointings[0].extra
+        print(f"# {s.get('method', '').upper()} plan: {len(plan.pointings)} pointings"
+              + (" in observing order" if scheduled else ""), file=out)
+        head = f"{'name':6s} {'RA (deg)':>10s} {'Dec (deg)':>10s} {'time (s)':>9s} {'galaxies':>8s} " \
+               f"{'prob':>9s} {'cum. prob':>9s}"
+        if scheduled:
+            head += f"  {'start (UTC)':19s} {'LST':>5s} {'az':>6s} {'el':>5s} {'slew':>6s} {'slew s':>6s}"
+        print(head, file=out)
         cum = 0.0
         for p in plan.pointings:
             cum += p.probability
-            print(f"{p.name:6s} {p.ra_deg:10.5f} {p.dec_deg:+10.5f} {p.exposure_s:9.0f} "
-                  f"{p.n_galaxies:8d} {p.probability:9.2e} {cum:9.4f}", file=out)
+            line = (f"{p.name:6s} {p.ra_deg:10.5f} {p.dec_deg:+10.5f} {p.exposure_s:9.0f} "
+                    f"{p.n_galaxies:8d} {p.probability:9.2e} {cum:9.4f}")
+            if scheduled:
+                e = p.extra
+                lst = float(e.get("lst_start_h", float("nan")))
+                line += (f"  {str(e['start_utc'])[:19]:19s} {int(lst):02d}:{int(60 * (lst % 1)):02d} "
+                         f"{float(e['az_start_deg']):6.1f} {float(e['el_start_deg']):5.1f} "
+                         f"{float(e['slew_deg']):5.2f}d {float(e['slew_s']):6.0f}")
+            print(line, file=out)
     if summary:
         print(f"# summary ({s.get('method', '')})", file=out)
         for k, v in summary_rows(plan):

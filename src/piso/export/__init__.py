@@ -26,13 +26,15 @@ file in the same folder, then ``os.replace``).
 from datetime import datetime, timedelta, timezone
 from pathlib import Path
 
+import numpy as np
 from astropy.table import Table
 
 from ..errors import PisoError
 from . import atca, atca_mosaic, meerkat, tables, vla
+from ..fileio import write_files
 from ._common import gmst_hours
 
-__all__ = ["FORMATS", "export_schedule", "example_schedule"]
+__all__ = ["FORMATS", "export_schedule", "render_schedule", "example_schedule", "schedule_table"]
 
 FORMATS = frozenset({"vla-opt", "meerkat-astrokat", "atca-sched", "atca-mosaic", "csv", "json", "ecsv"})
 
@@ -63,17 +65,28 @@ def export_schedule(schedule, fmt, path, *, force=False):
         Unknown format, an existing file without ``force``, or a schedule the format
         cannot express (missing columns, wrong telescope, bad mosaic name...).
     """
+    return write_files(render_schedule(schedule, fmt, path), force=force)
+
+
+def render_schedule(schedule, fmt, path):
+    """The files ``export_schedule`` would write, as ``{path: text}``, without writing them.
+
+    Raises
+    ------
+    PisoError
+        As :func:`export_schedule`, except for existing files.
+    """
     path = Path(path)
     if fmt == "vla-opt":
-        return vla.write(schedule, path, force=force)
+        return vla.files(schedule, path)
     if fmt == "meerkat-astrokat":
-        return meerkat.write(schedule, path, force=force)
+        return meerkat.files(schedule, path)
     if fmt == "atca-sched":
-        return atca.write(schedule, path, force=force)
+        return atca.files(schedule, path)
     if fmt == "atca-mosaic":
-        return atca_mosaic.write(schedule, path, force=force)
+        return atca_mosaic.files(schedule, path)
     if fmt in tables.RENDER:
-        return tables.write(schedule, path, fmt, force=force)
+        return tables.files(schedule, path, fmt)
     raise PisoError(f"unknown export format {fmt!r}; choose one of: {', '.join(sorted(FORMATS))}")
 
 
@@ -139,4 +152,37 @@ def example_schedule(telescope="vla", *, scheduled=True):
             t = t + timedelta(seconds=float(row["exposure_s"]))
             stop.append(t.isoformat(timespec="seconds").replace("+00:00", ""))
         table["slew_s"], table["start_utc"], table["stop_utc"], table["lst_start"] = slew, start, stop, lst
+    return table
+
+
+def schedule_table(plan):
+    """The schedule table the exporters take, from a :class:`~piso.plan.Plan`.
+
+    Scheduled plans carry times, slews and LSTs; an unscheduled plan gives
+    rows without them (only the tabular formats accept it).
+    """
+    rows = plan.pointings
+    table = Table()
+    table["name"] = [p.name for p in rows]
+    table["ra_deg"] = np.array([p.ra_deg for p in rows], dtype=float)
+    table["dec_deg"] = np.array([p.dec_deg for p in rows], dtype=float)
+    table["kind"] = [str(p.extra.get("kind", "target")) for p in rows]
+    table["exposure_s"] = np.array([p.exposure_s for p in rows], dtype=float)
+    if rows and "start_utc" in rows[0].extra:
+        table["start_utc"] = [str(p.extra["start_utc"]) for p in rows]
+        table["stop_utc"] = [str(p.extra["stop_utc"]) for p in rows]
+        table["slew_s"] = np.array([float(p.extra.get("slew_s", 0.0)) for p in rows])
+        table["lst_start"] = np.array([float(p.extra.get("lst_start_h", np.nan)) for p in rows])
+    table["probability"] = np.array([p.probability for p in rows], dtype=float)
+    table["n_galaxies"] = np.array([p.n_galaxies for p in rows], dtype=int)
+    s = plan.summary
+    table.meta.update({
+        "telescope": s.get("telescope", ""), "band": s.get("band", ""), "event": s.get("event", ""),
+        "method": s.get("method", ""),
+    })
+    if s.get("start_utc"):
+        table.meta["start_utc"] = s["start_utc"]
+    freq = s.get("settings", {}).get("frequency_ghz")
+    if freq:
+        table.meta["frequency_mhz"] = float(freq) * 1000.0
     return table

@@ -131,6 +131,11 @@ def render(schedule):
     return "\n".join(lines) + "\n\n"  # cabb_scheduler ends the file with a blank line
 
 
+def files(schedule, path):
+    """``{path: text}`` of the CABB schedule."""
+    return {path: render(schedule)}
+
+
 def write(schedule, path, *, force=False):
     """Write the CABB schedule to ``path``; returns ``[path]``."""
-    return write_files({path: render(schedule)}, force=force)
+    return write_files(files(schedule, path), force=force)

@@ -81,5 +81,10 @@ def render(schedule, mosname="piso"):
 
 def write(schedule, path, *, force=False):
     """Write the mosaic file to ``path`` (lowercase, ``.mos``); returns ``[path]``."""
+    return write_files(files(schedule, path), force=force)
+
+
+def files(schedule, path):
+    """``{path: text}`` of the mosaic file (the name is checked first)."""
     check_path(path)
-    return write_files({path: render(schedule, mosname=Path(path).stem)}, force=force)
+    return {path: render(schedule, mosname=Path(path).stem)}

@@ -159,5 +159,10 @@ def paths(path):
 
 def write(schedule, path, *, force=False):
     """Write the observation YAML to ``path`` and the catalogue to ``path`` with ``.csv``."""
+    return write_files(files(schedule, path), force=force)
+
+
+def files(schedule, path):
+    """``{path: text}`` of the observation YAML and the catalogue beside it."""
     yaml_path, csv_path = paths(path)
-    return write_files({yaml_path: render_obsfile(schedule), csv_path: render_catalogue(schedule)}, force=force)
+    return {yaml_path: render_obsfile(schedule), csv_path: render_catalogue(schedule)}

@@ -54,4 +54,9 @@ RENDER = {"csv": render_csv, "json": render_json, "ecsv": render_ecsv}
 
 def write(schedule, path, fmt, *, force=False):
     """Write ``schedule`` as ``fmt`` (csv, json or ecsv) to ``path``; returns ``[path]``."""
-    return write_files({path: RENDER[fmt](schedule)}, force=force)
+    return write_files(files(schedule, path, fmt), force=force)
+
+
+def files(schedule, path, fmt):
+    """``{path: text}`` of the table in ``fmt``."""
+    return {path: RENDER[fmt](schedule)}

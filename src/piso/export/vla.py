@@ -123,6 +123,11 @@ def _scan_comments(schedule, names, kind):
     return out
 
 
+def files(schedule, path):
+    """``{path: text}`` of the SCT source list."""
+    return {path: render(schedule)}
+
+
 def write(schedule, path, *, force=False):
     """Write the SCT source list to ``path``; returns ``[path]``."""
-    return write_files({path: render(schedule)}, force=force)
+    return write_files(files(schedule, path), force=force)

@@ -105,7 +105,56 @@ def test_two_dimensional_map_needs_distances(skymaps, catalogs):
     cat = str(catalogs / "50MGC_catalog_short.fits.gz")
     status, _, err = run_cli("plan", sky, "--catalog", cat)
     one_line_error(status, err, "distance")
-    status, out, err = run_cli("plan", sky, "--catalog", cat, "--distance-range", "10Mpc", "50Mpc", "-q")
+    status, out, err = run_cli("plan", sky, "--catalog", cat, "--distance-range", "10Mpc", "50Mpc", "-q",
+                               "--no-schedule")
     assert status == 0, err
     assert "warning" in err and "no distance information" in err
     assert "Traceback" not in err
+
+
+def test_scheduled_plan_has_the_observing_fields(tmp_path):
+    """Issue 3 contract: per-pointing times, az/el and slews; summary totals; exports written."""
+    out = tmp_path / "plan.json"
+    status, stdout, err = run_cli("plan", "--example", "--start", "2026-12-14T11:00", "-q", "-o", str(out),
+                                  "--export", "vla-opt", str(tmp_path / "plan.txt"),
+                                  "--export", "atca-sched", str(tmp_path / "plan.sch"))
+    assert status == 2 and "atca" in err  # a VLA plan is not an ATCA schedule
+    assert not out.exists()
+    status, stdout, err = run_cli("plan", "--example", "--start", "2026-12-14T11:00", "-q", "-o", str(out),
+                                  "--export", "vla-opt", str(tmp_path / "plan.txt"))
+    assert status == 0, err
+    doc = json.loads(out.read_text())
+    s = doc["summary"]
+    for key in ("start_utc", "total_slew_deg", "total_slew_s", "slew_in_budget", "left_out"):
+        assert key in s
+    assert s["slew_in_budget"] is True
+    assert s["time_used_s"] + s["total_slew_s"] + s["idle_s"] <= s["time_budget_s"] + 1e-6
+    from astropy.time import Time
+
+    stops = None
+    for p in doc["pointings"]:
+        for key in ("start_utc", "stop_utc", "slew_deg", "slew_s", "az_start_deg", "el_start_deg",
+                    "az_end_deg", "el_end_deg", "set_utc"):
+            assert key in p
+        assert p["el_start_deg"] >= 8 and p["el_end_deg"] >= 8  # VLA elevation limit
+        start, stop = Time(p["start_utc"]), Time(p["stop_utc"])
+        assert abs((stop - start).sec - p["exposure_s"]) < 1e-3
+        if stops is not None:
+            assert abs((start - stops).sec - p["slew_s"] - p.get("wait_s", 0)) < 1e-3
+        stops = stop
+    lines = [x for x in (tmp_path / "plan.txt").read_text().splitlines() if x and x[0] not in "#*"]
+    assert len(lines) == len(doc["pointings"]) and all(x.count(";") == 10 for x in lines)
+
+
+def test_export_needs_a_schedule(tmp_path):
+    status, _, err = run_cli("plan", "--example", "--no-schedule", "--export", "vla-opt", str(tmp_path / "a.txt"))
+    one_line_error(status, err, "--no-schedule")
+
+
+def test_region_that_never_rises_is_reported_not_fatal(skymaps, catalogs):
+    """GW150914's southern region at the VLA: an empty schedule that says why."""
+    sky = str(skymaps / "bayestar_gstlal_C01.fits.gz")
+    cat = str(catalogs / "50MGC_catalog_short.fits.gz")
+    status, out, err = run_cli("plan", sky, "--catalog", cat, "--distance-range", "10Mpc", "50Mpc", "-q")
+    assert status == 0, err
+    assert "never" in err and "not observable" in out

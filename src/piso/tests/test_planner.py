@@ -8,7 +8,7 @@ from hypothesis import given, settings, strategies as st
 
 from piso.beams import GaussianBeam, PolynomialBeam
 from piso.exposure import ExposureModel
-from piso.placement import BeamSearch, radec_to_vec, separation_arcmin
+from piso.placement import BeamSearch, separation_arcmin
 from piso.planner import Problem, plan_piso, plan_ranked
 
 VLA_S = PolynomialBeam.vla(3 * u.GHz)
