@@ -87,6 +87,12 @@ def main():
             print(f"{name:24s} missing {path}")
             continue
         for n in sizes:
+            if n >= 100_000 and path is not None and "GW170817" in name:
+                print(f"{name:24s} {n:8.0e} skipped: 1e5 galaxies in GW170817's 227 Mpc3 would be ~15000x "
+                      "the real galaxy density (the 1e4 case is already 1500x)")
+                continue
+            if n >= 100_000 and path is None:
+                continue
             t = time.perf_counter()
             proc = subprocess.run([sys.executable, __file__, "--case", str(path) if path else "-", str(n)],
                                   capture_output=True, text=True)
