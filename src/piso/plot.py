@@ -199,11 +199,17 @@ def _instrument(plan):
     return " ".join(parts)
 
 
+def _summary_radius(plan):
+    """The beam cut radius a plan records (top level, or in its settings as piso plan writes it)."""
+    s = plan.summary or {}
+    return _finite_float(s.get("beam_cut_radius_arcmin", (s.get("settings") or {}).get("beam_cut_radius_arcmin")))
+
+
 def _beam_radius_arcmin(plan, radius_arcmin, what="plan"):
     if radius_arcmin is not None:
         r = _finite_float(radius_arcmin)
     else:
-        r = _finite_float((plan.summary or {}).get("beam_cut_radius_arcmin"))
+        r = _summary_radius(plan)
     if r is None or r <= 0:
         if not plan.pointings:
             return None
@@ -559,7 +565,7 @@ def plot_sky(plan, localization=None, *, other=None, ax=None, radius_arcmin=None
     plans = [plan] + ([other] if other is not None else [])
     radii = [_beam_radius_arcmin(plan, radius_arcmin)]
     if other is not None:
-        r_other = _finite_float((other.summary or {}).get("beam_cut_radius_arcmin"))
+        r_other = _summary_radius(other)
         radii.append(r_other if r_other else _beam_radius_arcmin(other, radius_arcmin, "other plan"))
     zoom = _check_zoom(zoom)
     if ax is not None and not (hasattr(ax, "get_transform") and hasattr(ax, "header")):

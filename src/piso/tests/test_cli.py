@@ -158,3 +158,17 @@ def test_region_that_never_rises_is_reported_not_fatal(skymaps, catalogs):
     status, out, err = run_cli("plan", sky, "--catalog", cat, "--distance-range", "10Mpc", "50Mpc", "-q")
     assert status == 0, err
     assert "never" in err and "not observable" in out
+
+
+def test_plot_tool_draws_a_real_plan(tmp_path):
+    plan = tmp_path / "plan.ecsv"
+    assert main(["plan", "--example", "--method", "both", "--start", "2026-12-14T11:00", "-q", "-o", str(plan)]) == 0
+    status, out, err = run_cli("plot", str(plan), "--compare", str(tmp_path / "plan.ranked.ecsv"),
+                               "--sky", str(tmp_path / "sky.png"), "--cumulative", str(tmp_path / "cum.png"))
+    assert status == 0, err
+    for name in ("sky.png", "cum.png"):
+        data = (tmp_path / name).read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000
+    status, _, err = run_cli("plot", str(plan), "--sky", str(tmp_path / "sky.png"))
+    one_line_error(status, err, "exists")
+    one_line_error(*run_cli("plot", str(tmp_path / "missing.ecsv"), "--sky", "x.png")[::2], "missing.ecsv")
