@@ -146,7 +146,8 @@ def test_first_pick_is_the_best_candidate():
     nbs = [indices[indptr[k]:indptr[k + 1]] for k in range(seeds.size)]
     scores, _, _ = search.evaluate(seeds, nbs, problem.vec, problem.prob, tau,
                                    np.ones(len(problem), bool), np.inf)
-    assert first.score == pytest.approx(scores.max(), rel=1e-9)
+    # the search scores in each seed's gnomonic plane (float32); the chosen beam is scored exactly
+    assert first.score == pytest.approx(scores.max(), rel=1e-4)
 
 
 @settings(max_examples=25, deadline=None)
