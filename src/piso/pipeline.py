@@ -125,7 +125,7 @@ def _exposure(request, telescope):
 
 def prepare(request: PlanRequest) -> Inputs:
     """Read and weight everything a plan needs (flowchart steps 1-5)."""
-    from .catalogs import GalaxyCatalog, read_catalog
+    from .catalogs import GalaxyCatalog
     from .localization import Localization
     from .telescopes import get_telescope
     from .weighting import galaxy_probabilities
@@ -144,7 +144,7 @@ def prepare(request: PlanRequest) -> Inputs:
     localization = Localization.read(request.skymap)
     catalog = request.catalog
     if not isinstance(catalog, GalaxyCatalog):
-        catalog = read_catalog(catalog, columns=request.columns)
+        catalog = _read_galaxies(catalog, request, localization)
     probs = galaxy_probabilities(localization, catalog, scheme=request.weight, level=request.level,
                                  distance_range=request.distance_range, missing=request.missing)
     region = np.flatnonzero(probs.in_region & (probs.probability > 0))
@@ -152,6 +152,26 @@ def prepare(request: PlanRequest) -> Inputs:
                                   probs.probability[region], catalog.distance_mpc[region], index=region)
     return Inputs(request, localization, catalog, probs, problem, beam, exposure, search, telescope,
                   time.perf_counter() - t0)
+
+
+STORE_AREA_LEVEL = 0.99
+"""Credible area read from a catalog store; the galaxies beyond it carry a negligible share
+of the normalisation (the sky map's probability outside it is 1 %)."""
+
+
+def _read_galaxies(catalog, request, localization):
+    """A catalog file, or the part of a catalog store (e.g. ``glade+``) the sky map needs."""
+    from .catalogs import read_catalog
+    from .catalogs.store import is_store, open_store
+
+    if is_store(catalog) or str(catalog).lower() in ("glade+", "gladeplus"):
+        store = open_store(catalog)
+        drange = request.distance_range
+        if drange is None and localization.is_3d:
+            _, r_lo, r_hi = localization.credible_intervals(min(0.999, max(request.level, 0.99)))
+            drange = (float(r_lo.min()), float(r_hi.max()))
+        return store.query(localization, level=max(STORE_AREA_LEVEL, request.level), distance_range=drange)
+    return read_catalog(catalog, columns=request.columns)
 
 
 def footprint_probability(localization, ra_deg, dec_deg, radius_arcmin):

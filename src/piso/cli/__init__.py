@@ -18,9 +18,9 @@ EXIT_BAD_INPUT = 2
 
 
 def _tools():
-    from . import plan, plot
+    from . import catalog, plan, plot
 
-    return {"plan": plan, "plot": plot}
+    return {"plan": plan, "plot": plot, "catalog": catalog}
 
 
 def _one_line_warnings(message, category, filename, lineno, file=None, line=None):

@@ -172,3 +172,23 @@ def test_plot_tool_draws_a_real_plan(tmp_path):
     status, _, err = run_cli("plot", str(plan), "--sky", str(tmp_path / "sky.png"))
     one_line_error(status, err, "exists")
     one_line_error(*run_cli("plot", str(tmp_path / "missing.ecsv"), "--sky", "x.png")[::2], "missing.ecsv")
+
+
+def test_catalog_tool_and_named_store(tmp_path, catalogs):
+    env_dir = tmp_path / "stores"
+    env_dir.mkdir()
+    import os
+
+    env = dict(os.environ, PISO_CATALOG_DIR=str(env_dir))
+    run = lambda *a: subprocess.run(  # noqa: E731
+        [sys.executable, "-c", "from piso.cli import entry_point; entry_point()", *a],
+        capture_output=True, text=True, env=env, timeout=300)
+    proc = run("plan", "--example", "--catalog", "glade+", "--no-schedule")
+    one_line_error(proc.returncode, proc.stderr, "glade")
+    assert "glade.elte.hu" in proc.stderr
+    proc = run("catalog", "ingest", str(catalogs / "skyportal_GLADE.txt"), "--out", str(env_dir / "glade+"), "-q")
+    assert proc.returncode == 0, proc.stderr
+    proc = run("catalog", "info", "glade+")
+    assert proc.returncode == 0 and "100" in proc.stdout, proc.stderr
+    proc = run("catalog", "ingest", str(catalogs / "skyportal_GLADE.txt"), "--out", str(env_dir / "glade+"), "-q")
+    one_line_error(proc.returncode, proc.stderr, "--force")

@@ -1,0 +1,269 @@
+"""A galaxy catalog ingested once into a HEALPix-partitioned Parquet store, queried per event.
+
+>>> from piso.catalogs.store import ingest, open_store
+>>> ingest("GLADE+.txt", "~/.local/share/piso/glade+")           # doctest: +SKIP
+>>> store = open_store("glade+")                                  # doctest: +SKIP
+>>> galaxies = store.query(localization, level=0.99, distance_range=(0, 400))  # doctest: +SKIP
+
+The layout is HATS (Hierarchical Adaptive Tiling Scheme, the format of LSDB):
+``dataset/Norder=K/Dir=D/Npix=P.parquet`` partitions of at most ``max_rows``
+galaxies, rows sorted by ``_healpix_29``, with ``hats.properties``,
+``partition_info.csv``, ``dataset/_metadata`` and ``skymap.fits``, so
+``lsdb.read_hats(STORE)`` opens it too. See :mod:`piso.catalogs._layout`.
+
+A query reads only the partition files that meet the region, and in them only
+the row groups whose ``_healpix_29`` range meets it.
+"""
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import astropy.units as u
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from ..errors import PisoError
+from . import _layout as L
+from .ingest import StoreInfo, ingest
+from .model import GalaxyCatalog
+
+__all__ = ["CatalogStore", "StoreInfo", "ingest", "is_store", "open_store"]
+
+GLADE_URL = "https://glade.elte.hu"
+
+
+def _open_partition(path):
+    """Open one partition file (the only place a query opens data files)."""
+    return pq.ParquetFile(path)
+
+
+def _resolve(path_or_name):
+    """A store path from a path or a bare name (looked up in the catalog folder)."""
+    text = str(path_or_name)
+    path = Path(text).expanduser()
+    if path.exists() or "/" in text or "\\" in text:
+        return path, None
+    return L.default_catalog_dir() / text, text
+
+
+def is_store(path_or_name) -> bool:
+    """Whether ``path_or_name`` is a catalog store (finished or not) or the name of one.
+
+    An unfinished store counts, so that :func:`open_store` can say how to resume it.
+    """
+    path, _ = _resolve(path_or_name)
+    return path.is_dir() and ((path / L.MANIFEST).is_file() or (path / L.WORK / L.JOURNAL).is_file())
+
+
+def open_store(path_or_name) -> "CatalogStore":
+    """Open a finished catalog store.
+
+    Parameters
+    ----------
+    path_or_name : str or path-like
+        A store directory, or a name such as ``"glade+"`` for
+        ``$PISO_CATALOG_DIR/glade+`` (default ``~/.local/share/piso/glade+``).
+
+    Raises
+    ------
+    PisoError
+        If there is no store there (the message says how to make one), or its
+        ingest has not finished (the message says how to resume it).
+    """
+    path, name = _resolve(path_or_name)
+    if not path.exists():
+        what = f"no galaxy catalog store {name!r} (looked in {path})" if name else f"{path}: no such catalog store"
+        raise PisoError(
+            f"{what}; ingest GLADE+ once with 'piso catalog ingest GLADE+.txt --out {path}' "
+            f"(GLADE+.txt, about 6 GB, from {GLADE_URL})"
+        )
+    journal = path / L.WORK / L.JOURNAL
+    if not (path / L.COMPLETE).is_file():
+        if journal.is_file():
+            try:
+                source = json.loads(journal.read_text())["identity"]["path"]
+            except (OSError, ValueError, KeyError):
+                source = "SOURCE"
+            raise PisoError(
+                f"{path}: ingest not finished; rerun piso catalog ingest {source} --out {path} to resume"
+            )
+        raise PisoError(f"{path} is not a piso catalog store (no {L.COMPLETE} or {L.MANIFEST})")
+    try:
+        manifest = json.loads((path / L.MANIFEST).read_text())
+    except (OSError, ValueError) as exc:
+        raise PisoError(f"{path}: unreadable store manifest {L.MANIFEST} ({exc})") from None
+    if manifest.get("format") != L.FORMAT_NAME or manifest.get("format_version", 0) > L.FORMAT_VERSION:
+        raise PisoError(f"{path}: not a catalog store this piso can read (format {manifest.get('format')!r} "
+                        f"version {manifest.get('format_version')!r}); ingest it again")
+    return CatalogStore(path, manifest)
+
+
+def _to_numpy(column):
+    """A table column as numpy; nulls -> NaN (numbers) or '' (text)."""
+    if pa.types.is_string(column.type) or pa.types.is_large_string(column.type):
+        return column.fill_null("").to_numpy(zero_copy_only=False)
+    return column.to_numpy()
+
+
+@dataclass(eq=False)
+class CatalogStore:
+    """An opened catalog store: its manifest and the partition index."""
+
+    path: Path
+    """The store directory."""
+
+    manifest: dict = field(repr=False)
+    """Contents of ``piso_store.json``: source, counts, units, partitions."""
+
+    def __post_init__(self):
+        self.path = Path(self.path)
+        parts = np.asarray(self.manifest["partitions"], np.int64).reshape(-1, 3)
+        self._order, self._pixel, self._rows = parts.T
+        self._lo, self._hi = L.pixel_ranges(self._order, self._pixel)
+
+    def __len__(self):
+        return int(self.manifest["rows"])
+
+    def __repr__(self):
+        return f"<CatalogStore {self.manifest['name']!r}: {len(self)} galaxies at {str(self.path)!r}>"
+
+    @property
+    def name(self):
+        """Short catalog name, e.g. ``"GLADE+"``."""
+        return self.manifest["name"]
+
+    @property
+    def columns(self):
+        """Stored column -> unit ('' if none)."""
+        return dict(self.manifest["columns"])
+
+    def info(self) -> dict:
+        """Summary: rows, columns (with units), sky coverage, distance range, source, dates.
+
+        ``sky_fraction`` is the fraction of the sky's order-8 pixels that hold at
+        least one galaxy.
+        """
+        m = self.manifest
+        orders = sorted(set(self._order.tolist()))
+        return {
+            "path": str(self.path),
+            "name": m["name"],
+            "rows": m["rows"],
+            "columns": dict(m["columns"]),
+            "partitions": len(self._order),
+            "partition_orders": orders,
+            "sky_fraction": m["sky_fraction"],
+            "distance_range_mpc": m["distance_range_mpc"],
+            "source": m["source"],
+            "created": m["created"],
+            "piso_version": m["piso_version"],
+            "dropped": {k: v for k, v in m["counts"].items() if k != "lines"},
+            "size_bytes": sum(f.stat().st_size for f in (self.path / L.DATASET).rglob("*") if f.is_file()),
+        }
+
+    # ------------------------------------------------------------ queries
+
+    def _ranges(self, localization, level, pixels, order):
+        """Merged ``_healpix_29`` ranges of the region, or None for the whole sky."""
+        if localization is not None and pixels is not None:
+            raise ValueError("give a localization or pixels, not both")
+        if localization is not None:
+            mask = localization.credible_area_cells(level)
+            cell_order = localization.order[mask].astype(np.int64)
+            ipix = localization.uniq[mask] - (4 << 2 * cell_order)
+            return L.merge_ranges(*L.pixel_ranges(cell_order, ipix))
+        if pixels is not None:
+            if order is None:
+                raise ValueError("pixels need their HEALPix order (order=...)")
+            order = int(order)
+            pixels = np.atleast_1d(np.asarray(pixels, np.int64))
+            if not 0 <= order <= L.INDEX_ORDER:
+                raise ValueError(f"order must be in [0, {L.INDEX_ORDER}], not {order}")
+            if pixels.size and (pixels.min() < 0 or pixels.max() >= 12 << 2 * order):
+                raise ValueError(f"NESTED pixels at order {order} are 0 to {(12 << 2 * order) - 1}")
+            return L.merge_ranges(*L.pixel_ranges(order, pixels))
+        return None
+
+    def partitions_for(self, localization=None, *, level=0.99, pixels=None, order=None):
+        """Relative paths of the partition files a query of this region reads."""
+        ranges = self._ranges(localization, level, pixels, order)
+        return [L.partition_path(o, p) for o, p in zip(*self._touched(ranges))]
+
+    def _touched(self, ranges):
+        if ranges is None:
+            return self._order, self._pixel
+        hit = L.overlaps(*ranges, self._lo, self._hi - 1)
+        return self._order[hit], self._pixel[hit]
+
+    def query(self, localization=None, *, level=0.99, pixels=None, order=None, distance_range=None,
+              extra=()) -> GalaxyCatalog:
+        """The galaxies in a sky region and distance range.
+
+        Parameters
+        ----------
+        localization : piso.localization.Localization, optional
+            Take the cells of its ``level`` credible area
+            (:meth:`~piso.localization.Localization.credible_area_cells`).
+        level : float
+            Credible level of the area, with ``localization``.
+        pixels : array_like of int, optional
+            NESTED HEALPix pixels at ``order``, instead of a localization.
+        order : int, optional
+            The order of ``pixels``.
+        distance_range : (float, float) or `~astropy.units.Quantity`, optional
+            Keep galaxies with min <= d_L <= max (Mpc).
+        extra : sequence of str
+            More stored columns to return in ``GalaxyCatalog.extra`` (e.g.
+            ``"distance_err"``, ``"mag_w1"`` for GLADE+).
+
+        Returns
+        -------
+        GalaxyCatalog
+            Same fields as the source's reader gives (for GLADE+, as
+            :func:`~piso.catalogs.read_glade_plus`), rows in input order. With
+            neither a localization nor pixels, the whole sky.
+        """
+        ranges = self._ranges(localization, level, pixels, order)
+        d_lo = d_hi = None
+        if distance_range is not None:
+            d_lo, d_hi = u.Quantity(distance_range, u.Mpc).to_value(u.Mpc)
+        names = list(self.manifest["extra"]) + [e for e in extra if e not in self.manifest["extra"]]
+        missing = [e for e in names if e not in self.manifest["columns"]]
+        if missing:
+            raise PisoError(f"{self.path}: no stored column(s) {missing}; columns are {list(self.manifest['columns'])}")
+        columns = [L.INDEX_COLUMN, L.ROW_COLUMN] + [name for name, _ in L.CORE] + names
+        tables = []
+        for o, p in zip(*self._touched(ranges)):
+            pf = _open_partition(self.path / L.DATASET / L.partition_path(o, p))
+            groups = range(pf.metadata.num_row_groups)
+            if ranges is not None:
+                stats = [pf.metadata.row_group(g).column(0).statistics for g in groups]
+                lo = np.array([s.min for s in stats], np.int64)
+                hi = np.array([s.max for s in stats], np.int64)
+                groups = np.flatnonzero(L.overlaps(*ranges, lo, hi)).tolist()
+            if not groups:
+                continue
+            table = pf.read_row_groups(groups, columns=columns)
+            keep = np.ones(table.num_rows, bool)
+            if ranges is not None:
+                keep &= L.inside(table[L.INDEX_COLUMN].to_numpy(), *ranges)
+            if d_lo is not None:
+                distance = table["distance"].to_numpy()
+                with np.errstate(invalid="ignore"):
+                    keep &= (distance >= d_lo) & (distance <= d_hi)
+            tables.append(table.filter(pa.array(keep)) if not keep.all() else table)
+        if tables:
+            table = pa.concat_tables(tables)
+        else:
+            schema = pq.read_schema(self.path / L.DATASET / "_common_metadata")
+            table = schema.empty_table().select(columns)
+        # input order; permuting numpy arrays is much faster than an Arrow take
+        perm = np.argsort(table[L.ROW_COLUMN].to_numpy(), kind="stable")
+        return GalaxyCatalog(
+            **{L.CORE_FIELDS[name]: _to_numpy(table[name])[perm] for name, _ in L.CORE},
+            source=str(self.path),
+            name=self.name,
+            extra={name: _to_numpy(table[name])[perm] for name in names},
+        )
