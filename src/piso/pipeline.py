@@ -74,7 +74,7 @@ class PlanRequest:
     """Distance range (Mpc) of the galaxies; required for a 2D sky map."""
     objective: str = "rate"
     """Beam objective (see :mod:`piso.placement`)."""
-    claim: str = "all"
+    claim: str = "best"
     """Claim rule (see :mod:`piso.placement`)."""
     shift_radius: u.Quantity | None = None
     """Largest shift of a beam centre from its seed galaxy (default: the cut radius)."""

@@ -20,8 +20,8 @@ Objectives (``objective``), all with "equal weight" on probability and time:
     :math:`P_b` alone (time only through the cap and the budget), ties to the shorter.
 
 Claim rules (``claim``): ``all`` claims every reachable galaxy in the beam
-(the paper); ``best`` claims the prefix (by time) that maximises the objective,
-leaving the slow ones for a later beam.
+(the paper); ``best`` (default) claims the prefix (by time) that maximises the
+objective, leaving the slow ones for a later beam.
 
 The search per candidate is a hexagonal grid of centres within the shift
 radius, plus the positions of nearby galaxies, refined by a shrinking pattern
@@ -40,6 +40,11 @@ __all__ = ["BeamSearch", "PlacedBeam", "OBJECTIVES", "CLAIMS", "radec_to_vec", "
 OBJECTIVES = ("rate", "rate-unweighted", "probability")
 CLAIMS = ("all", "best")
 _ARCMIN = np.pi / (180 * 60)
+
+
+def whole_seconds(t):
+    """Times rounded up to whole seconds, ignoring rounding noise below a microsecond."""
+    return np.ceil(np.asarray(t) - 1e-6)
 
 
 def radec_to_vec(ra_deg, dec_deg):
@@ -125,7 +130,7 @@ class BeamSearch:
     """Time model (:class:`piso.exposure.ExposureModel`)."""
     objective: str = "rate"
     """One of :data:`OBJECTIVES`."""
-    claim: str = "all"
+    claim: str = "best"
     """One of :data:`CLAIMS`."""
     shift_radius: u.Quantity | None = None
     """Largest move of the centre from its seed galaxy (default: the beam's cut radius)."""
@@ -175,7 +180,7 @@ class BeamSearch:
         inside = (theta2 <= self._cut2) & nb_ok[:, None, :]
         resp = np.where(inside, self.beam.response_arcmin(np.sqrt(np.where(inside, theta2, 0))), 0)
         with np.errstate(divide="ignore", invalid="ignore"):
-            t = np.ceil(tau_nb[:, None, :] / (resp * resp))
+            t = whole_seconds(tau_nb[:, None, :] / (resp * resp))
         ok = inside & (resp > 0) & (t <= caps[:, None, None])
         weight = resp if self.objective != "rate-unweighted" else 1.0
         pw = np.where(ok, p_nb[:, None, :] * weight, 0.0)
@@ -232,7 +237,7 @@ class BeamSearch:
         gap = np.clip(sep[pos] - self.shift_arcmin, 0, None)
         b = np.where(gap <= self.cut_arcmin, self.beam.response_arcmin(np.minimum(gap, self.cut_arcmin)), 0.0)
         with np.errstate(divide="ignore"):
-            t0 = np.ceil(tau[gal] / b**2)
+            t0 = whole_seconds(tau[gal] / b**2)
         keep = alive[gal] & (b > 0) & (t0 <= cap)
         weight = 1.0 if self.objective == "rate-unweighted" else b[keep]
         owner, t0, p = owner[keep], t0[keep], prob[gal][keep] * weight
@@ -386,7 +391,7 @@ class BeamSearch:
         theta = separation_arcmin(vec[nb], centre)
         resp = np.where(theta <= self.cut_arcmin, self.beam.response_arcmin(np.minimum(theta, self.cut_arcmin)), 0.0)
         with np.errstate(divide="ignore"):
-            t = np.ceil(tau[nb] / resp**2)
+            t = whole_seconds(tau[nb] / resp**2)
         take = (theta <= self.cut_arcmin) & (resp > 0) & (t <= min(cap, thr[0, 0]))
         return PlacedBeam(centre=centre, exposure_s=float(T[0, 0]), score=float(s[0, 0]),
                           members=nb[take], offset_arcmin=theta[take], response=resp[take],

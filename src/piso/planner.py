@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .placement import BeamSearch, chord_of_arcmin, radec_to_vec
+from .placement import BeamSearch, chord_of_arcmin, radec_to_vec, whole_seconds
 
 __all__ = ["Problem", "plan_piso", "plan_ranked", "METHODS"]
 
@@ -181,7 +181,10 @@ def plan_piso(problem, search: BeamSearch, budget_s):
             continue
         heapq.heappop(heap)
         placed = search.members(centre[k].copy(), neighbours(k), vec, prob, tau, alive, cap())
-        if placed.members.size == 0 or placed.exposure_s > remaining + 1e-9:
+        if placed.members.size == 0:  # nothing left to claim here (rounding at the cut edge)
+            version[k] += 1
+            continue
+        if placed.exposure_s > remaining + 1e-9:
             estimate([k], keep_old=False)
             continue
         placed.seed = int(problem.index[seeds[k]])
@@ -226,7 +229,7 @@ def plan_ranked(problem, search: BeamSearch, budget_s):
         if not alive[g]:
             continue
         cap = min(search.cap, remaining)
-        if max(search.tmin, np.ceil(tau[g])) > cap:
+        if max(search.tmin, whole_seconds(tau[g])) > cap:
             continue
         nb = np.asarray(tree.query_ball_point(vec[g], radius), dtype=np.intp)
         placed = search.members(vec[g], nb, vec, prob, tau, alive, cap)

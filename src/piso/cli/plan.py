@@ -71,8 +71,8 @@ def add_parser(sub):
     s.add_argument("--objective", default="rate", choices=["rate", "rate-unweighted", "probability"],
                    help="beam objective: rate = beam probability (response-weighted, paper Eq. 3) per "
                         "second; rate-unweighted = probability per second; probability = most probable beam")
-    s.add_argument("--claim", default="all", choices=["all", "best"],
-                   help="all: a beam claims every galaxy it can reach (paper); best: only those worth their time")
+    s.add_argument("--claim", default="best", choices=["all", "best"],
+                   help="best: a beam claims the galaxies worth their time, leaving slow ones to a later beam; all: every galaxy it can reach (the paper)")
     s.add_argument("--shift-radius", type=quantity(u.arcmin, "--shift-radius"),
                    help="largest shift of a beam centre from its seed galaxy (default: the cut radius)")
     b = p.add_argument_group("observing block")

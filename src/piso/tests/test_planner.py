@@ -14,40 +14,48 @@ from piso.planner import Problem, plan_piso, plan_ranked
 VLA_S = PolynomialBeam.vla(3 * u.GHz)
 
 
-def two_galaxies(d1, d2, p1, p2, sep_arcmin=8.0, objective="rate"):
+def two_galaxies(d1, d2, p1, p2, sep_arcmin=8.0, objective="rate", claim="all"):
     """G1 at (sep, 0) and G2 at the origin of a small patch at Dec 0; returns the best beam."""
     ra = np.array([sep_arcmin / 60, 0.0]) + 150.0
     dec = np.zeros(2)
     problem = Problem.from_arrays(ra, dec, np.array([p1, p2]), np.array([d1, d2]))
-    search = BeamSearch(VLA_S, ExposureModel(minimum=0 * u.s), objective=objective, grid_step=1 / 8,
-                        refine_levels=8)
+    search = BeamSearch(VLA_S, ExposureModel(minimum=0 * u.s), objective=objective, claim=claim,
+                        grid_step=1 / 8, refine_levels=8)
     beams = plan_piso(problem, search, budget_s=1e6)
     first = beams[0]
     g1, g2 = problem.vec
     return first, separation_arcmin(first.centre, g1), separation_arcmin(first.centre, g2)
 
 
-def test_fig3_equal_galaxies_beam_between_them():
+# Fig. 3 is about a beam that holds both galaxies: with --claim all it must; with --claim best it
+# does when sharing the beam pays (6' apart here: at 8' one galaxy alone is as good, a near tie).
+FIG3 = pytest.mark.parametrize("claim, sep", [("all", 8.0), ("best", 6.0)])
+
+
+@FIG3
+def test_fig3_equal_galaxies_beam_between_them(claim, sep):
     """Top panels: two equal galaxies; the beam moves from G2 to midway, where both see the same response."""
-    beam, off1, off2 = two_galaxies(100, 100, 0.5, 0.5)
+    beam, off1, off2 = two_galaxies(100, 100, 0.5, 0.5, sep_arcmin=sep, claim=claim)
     assert set(beam.members) == {0, 1}
     assert off1 == pytest.approx(off2, abs=0.05)
-    assert off1 + off2 == pytest.approx(8.0, abs=0.05)
+    assert off1 + off2 == pytest.approx(sep, abs=0.05)
     # the top-left placement (centre on G2, G1 off axis) needs more time than the chosen one
-    t_on_g2 = ExposureModel().time_s(100, VLA_S.response_arcmin(8.0))
+    t_on_g2 = ExposureModel().time_s(100, VLA_S.response_arcmin(sep))
     assert beam.exposure_s < t_on_g2
 
 
-def test_fig3_far_and_probable_g1_beam_closer_to_g1():
+@FIG3
+def test_fig3_far_and_probable_g1_beam_closer_to_g1(claim, sep):
     """Bottom-left: G1 farther and more probable: the centre moves towards G1."""
-    beam, off1, off2 = two_galaxies(120, 100, 0.7, 0.3)
+    beam, off1, off2 = two_galaxies(120, 100, 0.7, 0.3, sep_arcmin=sep, claim=claim)
     assert set(beam.members) == {0, 1}
     assert off1 < off2
 
 
-def test_fig3_far_but_improbable_g1_beam_closer_to_g2():
+@FIG3
+def test_fig3_far_but_improbable_g1_beam_closer_to_g2(claim, sep):
     """Bottom-right: G1 farther but much less probable: the centre stays closer to G2."""
-    beam, off1, off2 = two_galaxies(110, 100, 0.05, 0.95)
+    beam, off1, off2 = two_galaxies(110, 100, 0.05, 0.95, sep_arcmin=sep, claim=claim)
     assert off2 < off1
 
 
