@@ -349,14 +349,15 @@ def observe(inputs: Inputs, method, settings, *, iterations=4) -> Plan:
         sched.summary["unobservable_galaxies"] = unobservable
         if best is None or sched.summary["scheduled_probability"] > best.summary["scheduled_probability"]:
             best = sched
-        overhead = sched.summary["total_slew_s"] * settings.slew_in_budget + sched.summary.get("idle_s", 0.0)
+        overhead = (sched.summary["total_slew_s"] * settings.slew_in_budget + sched.summary.get("idle_s", 0.0)
+                    + sched.summary.get("total_calibrator_s", 0.0) + sched.summary.get("setup_s", 0.0))
         cut = sum(v for k, v in sched.summary.get("left_out", {}).items() if k.startswith(("budget", "sets")))
         new_budget = block - overhead
         if not cut or new_budget >= budget or new_budget < inputs.exposure.minimum_s:
             break
         budget = new_budget
     s = best.summary
-    pts = best.pointings
+    pts = [p for p in best.pointings if p.extra.get("kind", "target") == "target"]
     s["probability"] = float(sum(p.probability for p in pts))
     s["n_pointings"] = len(pts)
     s["n_galaxies"] = int(sum(p.n_galaxies for p in pts))

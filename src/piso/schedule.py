@@ -138,6 +138,11 @@ class ScheduleSettings:
     max_seconds: float = 1.0
     """Time limit of the ordering (see :func:`piso.ordering.nnls_order`)."""
 
+    calibrators: object = None
+    """A :class:`piso.calibrators.CalibratorSettings` to put flux/bandpass and
+    phase-calibrator scans into the block (see "Calibrators" in the module
+    docstring); None (default): targets only, as before."""
+
     def __post_init__(self):
         self.start = Time(self.start)
         if not self.start.isscalar:
@@ -146,6 +151,11 @@ class ScheduleSettings:
             raise PisoError(f"ScheduleSettings: order_by must be 'sky' or 'time', not {self.order_by!r}")
         if (self.initial_az is None) != (self.initial_el is None):
             raise PisoError("ScheduleSettings: give both initial_az and initial_el, or neither")
+        if self.calibrators is not None:
+            from .calibrators.select import CalibratorSettings
+
+            if not isinstance(self.calibrators, CalibratorSettings):
+                raise PisoError("ScheduleSettings: calibrators must be a CalibratorSettings or None")
 
 
 def observable_mask(telescope, ra_deg, dec_deg, start, end, horizon=None, min_duration=0.0):
@@ -288,6 +298,13 @@ def schedule_plan(plan, telescope, settings, *, budget_s, keep_order=False) -> P
 
     left = []  # (index, reason)
     scans = []
+    cal_info = None
+    calset = settings.calibrators
+    if calset is not None and n:
+        from .calibrators.schedule import split_long_targets
+
+        pts = split_long_targets(pts, tel, calset, plan.summary.get("band"))
+        n = len(pts)
     if n:
         ra = np.array([p.ra_deg for p in pts], float)
         dec = np.array([p.dec_deg for p in pts], float)
@@ -317,7 +334,18 @@ def schedule_plan(plan, telescope, settings, *, budget_s, keep_order=False) -> P
         idx = np.flatnonzero(usable)
         sky = _Sky(tel, ra, dec, start)
 
-        if ranked:
+        if calset is not None:
+            from .calibrators.schedule import calibrator_timeline
+
+            scans, cal_info = calibrator_timeline(
+                pts, idx, tel, model, antenna, start, budget, settings, calset,
+                plan.summary.get("band"), ra, dec, exp, release, set_s, cur, left, ranked,
+                nnls=lambda ix, sky_: _nnls(ix, sky_, ra, dec, exp, release, set_s, budget, settings,
+                                            model, cur),
+                time_scan=_time_scan, sky_class=_Sky)
+            ordering = cal_info["ordering"]
+            order = []
+        elif ranked:
             order = list(idx)
             ordering = "rank"
         else:
@@ -349,10 +377,15 @@ def schedule_plan(plan, telescope, settings, *, budget_s, keep_order=False) -> P
         ordering = "rank" if ranked else "nnls"
         set_s = np.zeros(0)
 
-    out = _build(plan, pts, scans, left, tel, start, set_s)
+    allpts, all_set = pts, set_s
+    if cal_info is not None:
+        allpts = pts + cal_info["pointings"]
+        all_set = np.concatenate([set_s, cal_info["set_s"]])
+    out = _build(plan, allpts, scans, left, tel, start, all_set)
     summary = dict(plan.summary)
     left_sorted = sorted(left, key=lambda x: x[0])
-    sched = [pts[s["k"]] for s in scans]
+    tscans = [s for s in scans if s["k"] < n]
+    sched = [pts[s["k"]] for s in tscans]
     summary.update(
         start_utc=_iso(start),
         end_utc=_iso(start + TimeDelta(scans[-1]["stop"] if scans else 0.0, format="sec")),
@@ -365,12 +398,16 @@ def schedule_plan(plan, telescope, settings, *, budget_s, keep_order=False) -> P
         order_by=settings.order_by,
         ordering=ordering,
         rise_wait=bool(settings.rise_wait),
-        n_scheduled=len(scans),
+        n_scheduled=len(tscans),
         scheduled_probability=float(sum(p.probability for p in sched)),
         left_out=_reason_counts(left_sorted),
         left_out_pointings=[{"name": pts[k].name, "reason": r} for k, r in left_sorted],
         time_freed_s=float(sum(pts[k].exposure_s for k, _ in left_sorted)),
     )
+    if cal_info is not None:
+        from .calibrators.schedule import calibrator_summary
+
+        summary.update(calibrator_summary(cal_info, scans, out, n))
     return Plan(pointings=out, summary=summary)
 
 
@@ -462,6 +499,7 @@ def _build(plan, pts, scans, left, tel, start, set_s):
         extra.update(
             start_utc=_iso(t_start[i]), stop_utc=_iso(t_stop[i]), lst_start_h=float(lst[i]),
             slew_deg=float(slew_deg[i]), slew_s=float(s["slew"]), wait_s=float(s["wait"]),
+            **({"overhead_s": float(s["overhead"])} if "overhead" in s else {}),
             az_start_deg=float(az0), el_start_deg=float(el_s[i]),
             az_end_deg=float(az1), el_end_deg=float(el_e[i]),
             set_utc="" if not np.isfinite(st) else _iso(start + TimeDelta(st, format="sec")),

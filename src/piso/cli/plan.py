@@ -86,6 +86,9 @@ def add_parser(sub):
                         "--no-slew-in-budget is the paper's accounting (slews on top)")
     b.add_argument("--order-by", default="time", choices=["time", "sky"],
                    help="minimise slew seconds (az/el rates) or degrees on the sky (the paper's figure)")
+    from ..calibrators.cli import add_calibrator_options
+
+    add_calibrator_options(p.add_argument_group("calibrators (scheduled blocks)"))
     o = p.add_argument_group("output")
     o.add_argument("-o", "--output", help="plan file, .ecsv or .json (with --method both the "
                    "ranked plan goes to NAME.ranked.SUFFIX)")
@@ -160,7 +163,10 @@ def run(args):
 
         start, how = resolve_start(args.start, inputs)
         print(f"# block starts {start.utc.isot[:19]} UTC ({how}), {args.time.to(u.h):.2f} long", file=out)
-        settings = ScheduleSettings(start=start, slew_in_budget=args.slew_in_budget, order_by=args.order_by)
+        from ..calibrators.cli import settings_from_args
+
+        settings = ScheduleSettings(start=start, slew_in_budget=args.slew_in_budget, order_by=args.order_by,
+                                    calibrators=settings_from_args(args))
         plans = {m: observe(inputs, m, settings) for m in methods}
     for m in methods:
         if not args.quiet:

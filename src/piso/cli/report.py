@@ -34,6 +34,12 @@ def summary_rows(plan):
     if "total_slew_deg" in s:
         rows.append(("total slew", f"{s['total_slew_deg']:.1f} deg, {_fmt_time(s.get('total_slew_s', 0))}"
                                    f"; idle {_fmt_time(s.get('idle_s', 0))}"))
+    cal = s.get("calibrators") or {}
+    if cal.get("chosen"):
+        names = ", ".join(f"{c['name']} ({c['kind']}, {c['n_scans']}x)" for c in cal["chosen"])
+        rows.append(("calibrators", f"{s.get('n_calibrator_scans', 0)} scans, "
+                                    f"{_fmt_time(s.get('total_calibrator_s', 0))} + setup "
+                                    f"{_fmt_time(s.get('setup_s', 0))}: {names}"))
     unobs = s.get("unobservable_galaxies")
     if unobs and unobs.get("n_galaxies"):
         rows.append(("not observable", f"{unobs['n_galaxies']} galaxies of the region (probability "

@@ -28,7 +28,7 @@ def test_example_runs_and_writes_both_formats(tmp_path):
     for key in ("method", "time_budget_s", "time_used_s", "probability", "n_pointings", "n_galaxies",
                 "telescope", "band", "skymap", "catalog"):
         assert key in doc["summary"]
-    first = doc["pointings"][0]
+    first = next(p for p in doc["pointings"] if p.get("kind", "target") == "target")
     for key in ("ra_deg", "dec_deg", "exposure_s", "probability", "galaxies"):
         assert key in first
     assert set(first["galaxies"][0]) >= {"id", "ra_deg", "dec_deg", "distance_mpc", "offset_arcmin",
@@ -143,7 +143,11 @@ def test_scheduled_plan_has_the_observing_fields(tmp_path):
             assert abs((start - stops).sec - p["slew_s"] - p.get("wait_s", 0)) < 1e-3
         stops = stop
     lines = [x for x in (tmp_path / "plan.txt").read_text().splitlines() if x and x[0] not in "#*"]
-    assert len(lines) == len(doc["pointings"]) and all(x.count(";") == 10 for x in lines)
+    assert len(lines) == len({p["name"] for p in doc["pointings"]}) and all(x.count(";") == 10 for x in lines)
+    kinds = [p.get("kind", "target") for p in doc["pointings"]]
+    assert "phase" in kinds and kinds.count("target") == s["n_pointings"]  # calibrators by default
+    assert s["time_used_s"] + s["total_slew_s"] + s["idle_s"] + s["total_calibrator_s"] + s["setup_s"] \
+        <= s["time_budget_s"] + 1e-6
 
 
 def test_export_needs_a_schedule(tmp_path):

@@ -1,5 +1,6 @@
 """Timelines on the real sky: VLA, a GW170817-like field, December 2026."""
 
+import re
 from itertools import pairwise
 
 import astropy.units as u
@@ -250,3 +251,210 @@ def test_round_trip_keeps_schedule_fields(schedules, tmp_path, suffix):
     for k in ("start_utc", "end_utc", "total_slew_deg", "total_slew_s", "slew_in_budget",
               "idle_s", "left_out", "left_out_pointings", "time_freed_s"):
         assert back.summary[k] == plan.summary[k]
+
+
+# --- calibrator scans -------------------------------------------------------------------
+
+from piso.calibrators import CalibratorSettings, read_vla_list  # noqa: E402
+from piso.calibrators.select import acceptable  # noqa: E402
+
+
+def _kind(p):
+    return p.extra.get("kind", "target")
+
+
+@pytest.fixture(scope="module")
+def cal_schedules():
+    rng = np.random.default_rng(7)
+    pts = [_pointing(f"T{i:02d}", RA0 + rng.uniform(-12, 12), DEC0 + rng.uniform(-8, 8), 240.0, 0.01)
+           for i in range(40)]
+    pts.append(_pointing("LONG", RA0, DEC0, 1500.0, 0.02))  # longer than a 15 min cycle: split
+    plan = Plan(pts, {"method": "piso", "band": "S", "telescope": "vla", "event": "TEST"})
+    out = {}
+    for sib in (True, False):
+        for ordering in ("clustered", "global"):
+            cs = CalibratorSettings(config="D", cycle_s=900.0, ordering=ordering)
+            out[sib, ordering] = schedule_plan(plan, VLA, ScheduleSettings(start=START, slew_in_budget=sib,
+                                                                           calibrators=cs), budget_s=4 * 3600)
+    return plan, out
+
+
+CAL_KEYS = [(True, "clustered"), (False, "clustered"), (True, "global")]
+
+
+@pytest.mark.parametrize("key", CAL_KEYS)
+def test_calibrator_timeline_is_consistent(cal_schedules, key):
+    plan = cal_schedules[1][key]
+    pts = plan.pointings
+    kinds = [_kind(p) for p in pts]
+    assert kinds[0] == "flux" and kinds[-1] == "phase" and "target" in kinds
+    first = pts[0].extra
+    assert first["overhead_s"] == 60.0
+    assert (_utc(first["start_utc"]) - START).sec == pytest.approx(
+        first["overhead_s"] + first["slew_s"] + first["wait_s"], abs=MS)
+    for prev, p in pairwise(pts):
+        gap = (_utc(p.extra["start_utc"]) - _utc(prev.extra["stop_utc"])).sec
+        assert gap == pytest.approx(p.extra["slew_s"] + p.extra["wait_s"], abs=MS)
+    for p in pts:
+        assert (_utc(p.extra["stop_utc"]) - _utc(p.extra["start_utc"])).sec == pytest.approx(p.exposure_s, abs=MS)
+    s = plan.summary
+    assert s["total_calibrator_s"] == pytest.approx(sum(p.exposure_s for p in pts if _kind(p) != "target"))
+    assert s["total_exposure_s"] == pytest.approx(sum(p.exposure_s for p in pts if _kind(p) == "target"))
+    budget = 4 * 3600
+    if key[0]:
+        assert (_utc(s["end_utc"]) - START).sec <= budget + MS
+    else:
+        assert s["total_exposure_s"] + s["total_calibrator_s"] + s["idle_s"] + s["setup_s"] <= budget + MS
+    n_in = sum(1 for p in pts if _kind(p) == "target")
+    assert n_in + len(s["left_out_pointings"]) == 40 + 3  # LONG: 1500 s > 0.75 cycle, 3 parts
+
+
+@pytest.mark.parametrize("key", CAL_KEYS)
+def test_every_target_within_cycle_of_phase_calibrator(cal_schedules, key):
+    pts = cal_schedules[1][key].pointings
+    phase = [i for i, p in enumerate(pts) if _kind(p) == "phase"]
+    for i, p in enumerate(pts):
+        if _kind(p) != "target":
+            continue
+        before = max(j for j in phase if j < i)
+        after = min(j for j in phase if j > i)
+        assert pts[before].name == pts[after].name == p.extra["phase_calibrator"]
+        span = (_utc(pts[after].extra["start_utc"]) - _utc(pts[before].extra["stop_utc"])).sec
+        assert span <= 900.0 + MS
+        assert all(_kind(pts[j]) == "target" for j in range(before + 1, after))
+
+
+def test_chosen_calibrators_are_in_the_list_with_good_codes(cal_schedules):
+    vla = read_vla_list()
+    for plan in cal_schedules[1].values():
+        for p in plan.pointings:
+            if _kind(p) == "phase":
+                rec = [c for c in vla if c.name == p.name and abs(c.ra_deg - p.ra_deg) < 1e-9]
+                assert len(rec) == 1
+                ok, code = acceptable(rec[0], "S", "D")
+                assert ok and code == p.extra["calibrator_code"]
+                assert p.extra["calibrator_flux_jy"] >= 0.2
+                assert p.galaxies["id"].size == 0 and p.probability == 0
+            elif _kind(p) == "flux":
+                assert p.name in ("J1331+3030", "J0542+4951", "J0137+3309", "J0521+1638")
+
+
+@pytest.mark.parametrize("key", CAL_KEYS)
+def test_calibrator_scans_above_elevation_limit(cal_schedules, key):
+    limit = VLA.elevation_limit.to_value(u.deg)
+    model = VLA.slew_model()
+    pts = cal_schedules[1][key].pointings
+    for p in pts:
+        t0, t1 = _utc(p.extra["start_utc"]), _utc(p.extra["stop_utc"])
+        _, el = _astropy_altaz(p.ra_deg, p.dec_deg, t0 + (t1 - t0) * np.linspace(0, 1, 5))
+        assert np.all(el >= limit - 1 / 60)
+    for prev, p in pairwise(pts):  # the same slew model to and from calibrators
+        t, _ = model.slew_time(prev.extra["az_end_deg"], prev.extra["el_end_deg"],
+                               p.extra["az_start_deg"], p.extra["el_start_deg"])
+        assert p.extra["slew_s"] == pytest.approx(t, abs=0.05)
+
+
+def test_clustered_ordering_needs_fewer_calibrator_visits(cal_schedules):
+    _, out = cal_schedules
+    c, g = out[True, "clustered"].summary, out[True, "global"].summary
+    assert c["ordering"] == "clustered" and g["ordering"] == "nnls+calibrators"
+    assert c["n_calibrator_scans"] <= g["n_calibrator_scans"]
+    assert c["total_exposure_s"] >= g["total_exposure_s"]
+
+
+def test_long_target_split_in_parts(cal_schedules):
+    pts = cal_schedules[1][True, "clustered"].pointings
+    parts = [p for p in pts if p.name == "LONG"]
+    assert [p.extra["part"] for p in parts] == [1, 2, 3] and all(p.exposure_s == 500.0 for p in parts)
+    assert sum(p.probability for p in parts) == pytest.approx(0.02)
+
+
+@pytest.mark.parametrize("fmt", ["vla-opt", "csv", "json"])
+def test_calibrator_schedule_exports_parse_back(cal_schedules, tmp_path, fmt):
+    import json
+
+    from astropy.table import Table
+
+    from piso.export import render_schedule, schedule_table
+
+    plan = cal_schedules[1][True, "clustered"]
+    table = schedule_table(plan)
+    assert set(table["kind"]) == {"target", "phase", "flux"}
+    files = render_schedule(table, fmt, tmp_path / f"s.{fmt}")
+    text = next(iter(files.values()))
+    cal_names = {p.name for p in plan.pointings if _kind(p) != "target"}
+    if fmt == "vla-opt":
+        rows = [ln.split(";") for ln in text.splitlines() if ln and not ln.startswith(("#", "*"))]
+        assert all(len(r) == 11 for r in rows)
+        flagged = {r[0] for r in rows if r[9] == "true"}
+        assert flagged == cal_names
+        assert all(r[9] == "" for r in rows if r[0] not in cal_names)
+    elif fmt == "csv":
+        back = Table.read(text, format="ascii.csv")
+        assert list(back["kind"]) == [_kind(p) for p in plan.pointings]
+    else:
+        back = json.loads(text)["pointings"]
+        assert [r["name"] for r in back if r["kind"] != "target"] == [
+            p.name for p in plan.pointings if _kind(p) != "target"]
+
+
+def test_meerkat_and_atca_calibrator_schedules(tmp_path):
+    import yaml
+
+    from piso.export import render_schedule, schedule_table
+
+    for tel, band, fmt, t0 in (("meerkat", "L", "meerkat-astrokat", "2026-12-14T20:00:00"),
+                               ("atca", "16cm", "atca-sched", "2026-12-14T12:30:00")):
+        t = get_telescope(tel)
+        rng = np.random.default_rng(3)
+        pts = [_pointing(f"M{i}", 60 + rng.uniform(-5, 5), -50 + rng.uniform(-5, 5), 300.0) for i in range(12)]
+        plan = Plan(pts, {"method": "piso", "band": band, "telescope": tel, "event": "TEST"})
+        out = schedule_plan(plan, t, ScheduleSettings(start=Time(t0),
+                                                      calibrators=CalibratorSettings()), budget_s=3 * 3600)
+        kinds = [_kind(p) for p in out.pointings]
+        assert kinds.count("target") == 12 and kinds[-1] == "phase"
+        flux = [p.name for p in out.pointings if _kind(p) == "flux"]
+        assert flux and set(flux) <= {"J1939-6342", "J0408-6545", "1934-638", "0407-658"}
+        files = render_schedule(schedule_table(out), fmt, tmp_path / ("m.yaml" if tel == "meerkat" else "a.sch"))
+        if tel == "meerkat":
+            doc = yaml.safe_load(files[tmp_path / "m.yaml"])
+            tags = [dict(kv.split("=", 1) for kv in line.split(", "))["tags"]
+                    for line in doc["observation_loop"][0]["target_list"]]
+            assert tags == [{"target": "target", "phase": "gaincal", "flux": "fluxcal"}[k] for k in kinds]
+        else:
+            text = files[tmp_path / "a.sch"]
+            blocks = text.split("$SCAN*V5")[1:]
+            code = None
+            got = []
+            for b in blocks:
+                m = re.search(r"^CalCode=(.*)$", b, re.M)
+                code = m.group(1) if m else code
+                got.append(code == "C")
+            assert got == [k != "target" for k in kinds]
+
+
+def test_flux_calibrator_at_end_when_none_up_at_start():
+    ra286, dec286 = 202.7845333, 30.5091552
+    rise = rise_set(VLA, ra286, dec286, START).rise
+    start = rise - 1 * u.h  # 3C286 rises an hour into the block
+    # enough targets to fill the block: the end flux scan is reserved inside it
+    plan = Plan([_pointing(f"E{i}", ra286 - 40 + 0.5 * i, 30.0) for i in range(40)], {"method": "piso", "band": "S"})
+    out = schedule_plan(plan, VLA, ScheduleSettings(start=start, calibrators=CalibratorSettings(
+        config="C", flux_calibrator="3C286")), budget_s=2 * 3600)
+    kinds = [_kind(p) for p in out.pointings]
+    assert kinds[-1] == "flux" and kinds.count("flux") == 1 and kinds[0] == "phase"
+    assert out.pointings[-1].name == "J1331+3030"
+    assert 10 < kinds.count("target") < 40
+    assert (_utc(out.pointings[-1].extra["stop_utc"]) - start).sec <= 2 * 3600 + MS
+    forced = schedule_plan(plan, VLA, ScheduleSettings(start=start, calibrators=CalibratorSettings(
+        config="C", phase_calibrator="J1331+3030", flux_at="none")), budget_s=2 * 3600)
+    names = {p.name for p in forced.pointings if _kind(p) != "target"}
+    assert names <= {"J1331+3030"}
+
+
+def test_calibrators_off_is_the_old_schedule():
+    plan = make_plan(n=15)
+    a = schedule_plan(plan, VLA, ScheduleSettings(start=START), budget_s=3600)
+    b = schedule_plan(plan, VLA, ScheduleSettings(start=START, calibrators=None), budget_s=3600)
+    assert [p.name for p in a.pointings] == [p.name for p in b.pointings]
+    assert "total_calibrator_s" not in a.summary and all("overhead_s" not in p.extra for p in a.pointings)

@@ -1,0 +1,481 @@
+"""Calibrator-aware timeline (used by :func:`piso.schedule.schedule_plan`).
+
+With :attr:`piso.schedule.ScheduleSettings.calibrators` set, a block is::
+
+    setup  [flux/bandpass]  P1 t t t P1 t t P1  P2 t t t P2 ...  [flux/bandpass]
+
+* **Phase calibrators** (:mod:`piso.calibrators.select`): each target gets the good
+  calibrator nearest it (moved to a busier one at most ``merge_slack_deg`` farther);
+  targets without one within ``max_separation_deg`` (list, then the ICRF3 fallback)
+  are left out ("no phase calibrator").
+* **Order** (``ordering="clustered"``, calibrator-aware): the targets are grouped by
+  calibrator; the groups are ordered by NNLS on the calibrators' positions with the
+  groups' earliest set time as deadline (the group that sets first goes first); inside
+  a group the targets follow an NNLS open path that starts at the calibrator.
+  ``ordering="global"``: the calibrator-blind NNLS order of all targets, with the
+  visits inserted as the walk below needs them (what "bolting calibrators on" gives).
+* **Walk**: scans are timed one by one with the same slew model, cable wrap and
+  visibility as target scans. A target joins the open sub-block if, after it, the
+  slew back to the calibrator still starts the closing calibrator scan at most
+  ``cycle_s`` after the previous calibrator scan ended, and the closing scan (and the
+  end flux scan, if any) still fit the budget and the calibrators' visibility;
+  otherwise the sub-block is closed with a calibrator scan and a new one opened (with
+  the target's own calibrator, or, if that one is not up, the nearest good one that
+  is). So every target scan lies between two phase-calibrator scans at most one cycle
+  apart, and the block ends with one. A target that fits in no sub-block is left out
+  ("budget spent", "sets before it can be observed", "no phase calibrator up",
+  "longer than the phase-calibrator cycle"). Calibrators are never waited for.
+* **Budget**: calibrator scans and the setup always count; their slews count when
+  ``slew_in_budget``.
+* **Long targets** (``split_long``): a target longer than 75 % of the cycle is split
+  into equal parts (same name and position, extra ``part``/``n_parts``; probability
+  shared equally; galaxies on part 1), each in its own sub-block.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+from astropy.time import TimeDelta
+
+from ..errors import PisoError
+from ..ordering import nnls_order
+from ..plan import GALAXY_FIELDS, Pointing
+from ..slew import great_circle_deg
+from .flux import standard_flux
+from .readers import vlbi_flux
+from .select import (
+    PhaseCandidates,
+    _pack,
+    assign_phase_calibrators,
+    find_calibrator,
+    flux_candidates,
+    phase_candidates,
+    resolve_settings,
+    vla_band_flux,
+    vlbi_candidates,
+)
+
+__all__ = ["calibrator_timeline", "calibrator_summary", "split_long_targets", "NO_CAL", "CAL_DOWN",
+           "TOO_LONG"]
+
+NO_CAL = "no phase calibrator"
+CAL_DOWN = "no phase calibrator up"
+TOO_LONG = "longer than the phase-calibrator cycle"
+SPLIT_SHARE = 0.75
+
+
+def _empty_galaxies():
+    g = {k: np.array([]) for k in GALAXY_FIELDS}
+    g["id"] = np.array([], dtype=str)
+    return g
+
+
+def _band_of(tel, calset, band):
+    b = calset.band or band
+    if not b:
+        raise PisoError("calibrators: no band (give CalibratorSettings.band or plan a band)")
+    return tel.band(b)
+
+
+def split_long_targets(pts, tel, calset, band):
+    """Split targets longer than 75 % of the cycle into equal parts (see module docstring)."""
+    cs = resolve_settings(calset, tel, _band_of(tel, calset, band).name)
+    if not cs.split_long:
+        return list(pts)
+    limit = SPLIT_SHARE * cs.cycle_s
+    out = []
+    for p in pts:
+        if p.extra.get("kind", "target") != "target" or p.exposure_s <= limit:
+            out.append(p)
+            continue
+        m = int(np.ceil(p.exposure_s / limit))
+        for i in range(m):
+            extra = dict(p.extra, part=i + 1, n_parts=m)
+            out.append(dataclasses.replace(
+                p, exposure_s=p.exposure_s / m, probability=p.probability / m,
+                beam_probability=p.beam_probability / m,
+                galaxies=p.galaxies if i == 0 else _empty_galaxies(), extra=extra))
+    return out
+
+
+class _Fail(Exception):
+    def __init__(self, reason):
+        self.reason = reason
+
+
+def calibrator_timeline(pts, idx, tel, model, antenna, start, budget, settings, calset, band, ra, dec,
+                        exp, release, set_s, cur, left, ranked, *, nnls, time_scan, sky_class):
+    """Scans (targets and calibrators) of a block; see the module docstring.
+
+    Returns ``(scans, info)``: scans as :func:`piso.schedule.schedule_plan` builds them
+    (``k`` < len(pts) for targets, above for calibrators), and ``info`` with the
+    calibrator pointings, their set times and what was chosen.
+    """
+    from ..schedule import BUDGET, SETS
+    from ..visibility import observable_window, rise_set
+
+    band_obj = _band_of(tel, calset, band)
+    cs = resolve_settings(calset, tel, band_obj.name)
+    freq = float(band_obj.frequency.to_value("GHz"))
+    n = len(pts)
+    notes = []
+    end = start + TimeDelta(budget + (0.0 if settings.slew_in_budget else 4 * 3600.0), format="sec")
+    horizon = settings.horizon
+
+    # --- phase-calibrator candidates, observable in the block
+    if cs.phase_calibrator:
+        c = find_calibrator(tel, cs.phase_calibrator, cs.band)
+        s = _record_flux(c, cs.band, freq)
+        cand = _pack([c], [s], ["forced"])
+        max_sep = 180.0
+    else:
+        cand = phase_candidates(tel, cs, freq)
+        max_sep = cs.max_separation_deg
+
+    def observable(pc):
+        if not len(pc.cals):
+            return pc
+        w = observable_window(tel, pc.ra, pc.dec, start, end, horizon=horizon)
+        keep = np.asarray(w.observable, bool)
+        return _pack([c for c, k in zip(pc.cals, keep) if k], pc.flux_jy[keep],
+                     [t for t, k in zip(pc.code, keep) if k])
+
+    cand = observable(cand)
+    if cs.phase_calibrator and not len(cand.cals):
+        raise PisoError(f"calibrators: phase calibrator {cs.phase_calibrator!r} is not observable in the block")
+    tra, tdec = ra[idx], dec[idx]
+    assign, sep = assign_phase_calibrators(tra, tdec, cand, max_sep, cs.merge_slack_deg)
+    if (assign < 0).any() and cs.fallback and not cs.phase_calibrator:
+        fb = observable(vlbi_candidates(cs, freq, exclude=cand))
+        if len(fb.cals):
+            miss = assign < 0
+            a2, s2 = assign_phase_calibrators(tra[miss], tdec[miss], fb, max_sep, cs.merge_slack_deg)
+            used = a2 >= 0
+            if used.any():
+                notes.append(f"{int(used.sum())} target(s) use an ICRF3/RFC fallback phase calibrator "
+                             "(code V: compact on VLBI scales, not checked for this configuration)")
+            a2 = np.where(used, a2 + len(cand.cals), -1)
+            assign[miss], sep[miss] = a2, s2
+            cand = _pack(cand.cals + fb.cals, np.concatenate([cand.flux_jy, fb.flux_jy]), cand.code + fb.code)
+    # keep only the calibrators used (+ up to 4 alternatives per target, for when one is down)
+    n_c = len(cand.cals)
+    alt_rows = []
+    if n_c:
+        sep_all = great_circle_deg(tra[:, None], tdec[:, None], cand.ra[None, :], cand.dec[None, :])
+        for i in range(idx.size):
+            o = np.argsort(sep_all[i])
+            o = [j for j in o[:6] if sep_all[i, j] <= max_sep and j != assign[i]][:4]
+            alt_rows.append(o)
+    used_c = sorted(set(assign[assign >= 0].tolist()) | {j for r in alt_rows for j in r})
+    remap = {j: m for m, j in enumerate(used_c)}
+    phase = _pack([cand.cals[j] for j in used_c], cand.flux_jy[used_c] if used_c else [],
+                  [cand.code[j] for j in used_c])
+    t_cal = np.array([remap.get(a, -1) for a in assign], int)
+    t_alt = [[remap[j] for j in r] for r in alt_rows] if n_c else [[] for _ in range(idx.size)]
+    t_sep = sep
+
+    # --- flux calibrators
+    fluxc = flux_candidates(tel, cs) if cs.flux_at != "none" else []
+    # --- combined sky: targets, phase cals, flux cals
+    m_p, m_f = len(phase.cals), len(fluxc)
+    all_ra = np.concatenate([ra, phase.ra, [c.ra_deg for c in fluxc]])
+    all_dec = np.concatenate([dec, phase.dec, [c.dec_deg for c in fluxc]])
+    sky = sky_class(tel, all_ra, all_dec, start)
+    cal_ra, cal_dec = all_ra[n:], all_dec[n:]
+    c_rel = np.zeros(m_p + m_f)
+    c_set = np.zeros(m_p + m_f)
+    if m_p + m_f:
+        vis = rise_set(tel, cal_ra, cal_dec, start, horizon=horizon)
+        rise_s = np.ma.filled((vis.rise - start).to_value("s"), np.inf)
+        set_c = np.ma.filled((vis.set - start).to_value("s"), np.inf)
+        set_c = np.where(vis.up_at_start | (set_c > rise_s), set_c, set_c + 86164.0905)
+        set_c = np.where(vis.always_up, np.inf, set_c)
+        c_rel = np.where(vis.up_at_start | vis.always_up, 0.0, rise_s)
+        c_set = np.where(vis.never_up, -np.inf, set_c)
+        w = observable_window(tel, cal_ra, cal_dec, start, end, horizon=horizon)
+        c_set = np.where(np.asarray(w.observable, bool), c_set, -np.inf)  # declination limits, Sun
+    all_rel = np.concatenate([release, c_rel])
+    all_set = np.concatenate([set_s, c_set])
+    durations = np.concatenate([exp, np.full(m_p, cs.phase_scan_s), np.full(m_f, cs.flux_scan_s)])
+    P0, F0 = n, n + m_p
+
+    # --- pointings of the calibrators
+    cal_pts = []
+    for j, c in enumerate(phase.cals):
+        cal_pts.append(_cal_pointing(c, "phase", cs.phase_scan_s, phase.code[j], phase.flux_jy[j],
+                                     intents="phase"))
+    for c in fluxc:
+        cal_pts.append(_cal_pointing(c, "flux", cs.flux_scan_s, "flux standard",
+                                     standard_flux(c, freq, cs.epoch), intents="flux,bandpass"))
+
+    # --- order of the targets
+    pos = {int(k): i for i, k in enumerate(idx)}  # target index -> row in idx
+    for i, k in enumerate(idx):
+        if t_cal[i] < 0:
+            left.append((int(k), NO_CAL))
+    ok_t = np.array([int(k) for i, k in enumerate(idx) if t_cal[i] >= 0], int)
+    if ranked:
+        seq = list(ok_t)
+        ordering = "rank+calibrators"
+    elif cs.ordering == "global":
+        seq = list(ok_t[nnls(ok_t, sky)]) if ok_t.size else []
+        ordering = "nnls+calibrators"
+    else:
+        seq = _clustered_order(ok_t, t_cal, pos, sky, model, all_set, all_rel, durations, P0, cs,
+                               settings.max_seconds, budget)
+        ordering = "clustered"
+
+    # --- the walk
+    W = _Walk(sky, antenna, durations, all_rel, all_set, budget, settings, cs, time_scan, cur, n)
+    scans = []
+    setup = float(cs.setup_s)
+    W.t = setup
+    W.used = setup
+    flux_start = flux_end = None
+    if fluxc and cs.flux_at in ("auto", "start", "both"):
+        for j in range(m_f):
+            try:
+                got = W.sim([F0 + j])
+            except _Fail:
+                continue
+            flux_start = F0 + j
+            W.commit(got, scans)
+            break
+        if flux_start is None:
+            notes.append("no flux calibrator is up for its scan at the start of the block")
+    if fluxc and (cs.flux_at in ("end", "both") or (cs.flux_at == "auto" and flux_start is None)):
+        for j in range(m_f):
+            if _up_at_end(W, F0 + j, budget):
+                flux_end = F0 + j
+                break
+        if flux_end is None:
+            notes.append("no flux calibrator is up at the end of the block")
+    tail_end = [flux_end] if flux_end is not None else []
+
+    open_cal, last_stop, pending = None, None, 0
+    for k in seq:
+        i = pos[k]
+        options = [t_cal[i]] + [a for a in t_alt[i] if a != t_cal[i]]
+        reasons = []
+        done = False
+        # A: join the open sub-block (its calibrator is one this target may use)
+        if open_cal is not None and open_cal in options:
+            try:
+                got = W.sim([k, P0 + open_cal] + tail_end, ref=last_stop)
+                W.commit(got[:1], scans, phase_cal=P0 + open_cal)
+                pending += 1
+                done = True
+            except _Fail as f:
+                reasons.append(TOO_LONG if f.reason == "cycle" else f.reason)
+        # B: close the open sub-block, open one with calibrator c, then the target
+        if not done:
+            for c in options:
+                if c < 0 or (open_cal == c and pending == 0):
+                    continue  # the same as A
+                close = [P0 + open_cal] if (open_cal is not None and pending > 0) else []
+                opener = [] if (close and open_cal == c) else [P0 + c]
+                pre = close + opener
+                try:
+                    got = W.sim(pre + [k, P0 + c] + tail_end, ref_index=len(pre) - 1)
+                except _Fail as f:
+                    reasons.append(TOO_LONG if f.reason == "cycle" else f.reason)
+                    continue
+                W.commit(got[:len(pre)], scans)
+                W.commit(got[len(pre):len(pre) + 1], scans, phase_cal=P0 + c)
+                open_cal, pending, last_stop = c, 1, got[len(pre) - 1]["stop"]
+                done = True
+                break
+        if not done:
+            real = [r for r in reasons if r != CAL_DOWN]
+            reason = real[-1] if real else (CAL_DOWN if reasons else NO_CAL)
+            left.append((int(k), {"budget": BUDGET, "sets": SETS}.get(reason, reason)))
+    try:
+        if open_cal is not None and pending > 0:
+            W.commit(W.sim([P0 + open_cal] + tail_end), scans)
+        elif tail_end:
+            W.commit(W.sim(tail_end), scans)
+    except _Fail as f:  # cannot happen: every commit checked this tail
+        notes.append(f"the closing calibrator scans did not fit ({f.reason})")
+    if flux_end is not None and not any(s["k"] == flux_end for s in scans):
+        notes.append("the end flux calibrator was not up when the block ended; no end flux scan")
+    for s in scans:
+        s.setdefault("overhead", 0.0)
+    if scans:
+        scans[0]["overhead"] = setup
+    info = {"pointings": cal_pts, "set_s": c_set, "ordering": ordering, "settings": cs, "phase": phase,
+            "flux": fluxc, "notes": notes, "setup_s": setup, "n_targets": n,
+            "target_cal": {int(k): (int(t_cal[i]), float(t_sep[i])) for i, k in enumerate(idx)},
+            "P0": P0, "F0": F0, "freq_ghz": freq}
+    return scans, info
+
+
+def _record_flux(c, band, freq):
+    if c.bands:
+        try:
+            return vla_band_flux(c, band, freq)
+        except KeyError:
+            pass
+    s = standard_flux(c, freq)
+    if not np.isfinite(s) and c.fluxes:
+        s = vlbi_flux(c, freq)
+    return s
+
+
+def _cal_pointing(c, kind, length, code, flux, intents):
+    extra = {"kind": kind, "intents": intents, "calibrator_catalog": c.catalog,
+             "calibrator_aliases": ",".join(c.aliases), "calibrator_code": code,
+             "calibrator_flux_jy": float(flux) if np.isfinite(flux) else None}
+    return Pointing(name=c.name, ra_deg=float(c.ra_deg), dec_deg=float(c.dec_deg), exposure_s=float(length),
+                    probability=0.0, beam_probability=0.0, galaxies=_empty_galaxies(), extra=extra)
+
+
+def _up_at_end(W, k, budget):
+    t1 = budget
+    t0 = budget - W.dur[k] - 900.0
+    return W.rel[k] <= max(t0, 0.0) and W.set[k] >= t1
+
+
+class _Walk:
+    """Times scans from the current state without committing them (``sim``); ``commit``."""
+
+    def __init__(self, sky, antenna, dur, rel, set_, budget, settings, cs, time_scan, cur, n_targets):
+        self.sky, self.antenna, self.dur, self.rel, self.set = sky, antenna, dur, rel, set_
+        self.budget, self.sib, self.cs, self.time_scan = budget, settings.slew_in_budget, cs, time_scan
+        self.rise_wait = settings.rise_wait
+        self.n_targets = n_targets
+        self.t, self.used, self.cur = 0.0, 0.0, cur
+
+    def sim(self, ks, ref=None, ref_index=None):
+        """Time scans ``ks`` in turn from the current state; `_Fail` if one cannot be done.
+
+        The first calibrator scan after a target must begin at most a cycle after
+        ``ref`` (a stop time), or after the stop of ``ks[ref_index]``. A last scan that is
+        a calibrator not up then (the end flux scan) is dropped instead of failing.
+        """
+        t, used, cur = self.t, self.used, self.cur
+        out = []
+        seen_target = False
+        for j, k in enumerate(ks):
+            is_cal = k >= self.n_targets
+            scan = self.time_scan(k, t, cur, self.sky, self.antenna, self.dur[k], self.rel[k])
+            stop = scan["begin"] + self.dur[k]
+            if is_cal and (scan["wait"] > 1e-6 or stop > self.set[k] + 1e-6):
+                if j == len(ks) - 1 and j > 0 and ks[j - 1] >= self.n_targets and k != ks[j - 1]:
+                    return out  # optional end flux scan: left out, noted by the caller
+                raise _Fail(CAL_DOWN)
+            if not is_cal:
+                if (not self.rise_wait and scan["wait"] > 1e-6) or stop > self.set[k] + 1e-6:
+                    raise _Fail("sets")
+                seen_target = True
+            new_used = used if self.sib else used + self.dur[k] + scan["wait"]
+            if (stop if self.sib else new_used) > self.budget + 1e-6:
+                raise _Fail("budget")
+            if is_cal and seen_target and ref is not None:
+                if scan["begin"] - ref > self.cs.cycle_s + 1e-6:
+                    raise _Fail("cycle")
+                ref = None  # only the scan that closes the sub-block is checked
+            out.append(dict(scan, k=k, stop=stop))
+            if ref_index is not None and j == ref_index:
+                ref = stop
+            t, used, cur = stop, new_used, (scan["az_end"], scan["el_end"])
+        return out
+
+    def commit(self, got, scans, phase_cal=None):
+        for s in got:
+            if phase_cal is not None:
+                s = dict(s, phase_cal=phase_cal)
+            scans.append(s)
+            self.t = s["stop"]
+            if not self.sib:
+                self.used += self.dur[s["k"]] + s["wait"]
+            self.cur = (s["az_end"], s["el_end"])
+
+
+def _clustered_order(ok_t, t_cal, pos, sky, model, all_set, all_rel, dur, P0, cs, max_seconds, budget):
+    """Targets grouped by phase calibrator; groups by NNLS (deadline: earliest set);
+    NNLS open path from the calibrator inside each group."""
+    if ok_t.size == 0:
+        return []
+    groups = {}
+    for k in ok_t:
+        groups.setdefault(int(t_cal[pos[int(k)]]), []).append(int(k))
+    cals = sorted(groups)
+    g = len(cals)
+    budget_share = max_seconds / (g + 1)
+    # cluster order
+    if g > 1:
+        cidx = np.array([P0 + c for c in cals])
+        span = min(budget, 1.2 * dur[ok_t].sum())
+        tc = np.zeros((g, g))
+        for f in (0.0, 0.5, 1.0):
+            az, el = sky(cidx, f * span)
+            tc = np.maximum(tc, model.pairwise(az, el))
+        work = np.array([dur[groups[c]].sum() + dur[P0 + c] * (1 + np.ceil(dur[groups[c]].sum() / cs.cycle_s))
+                         for c in cals])
+        dl = np.array([min(all_set[groups[c]].min(), all_set[P0 + c]) for c in cals])
+        rel = np.array([max(all_rel[groups[c]].min(), all_rel[P0 + c], 0.0) for c in cals])
+        corder, dropped = nnls_order(tc, None, deadline=np.maximum(dl, work + rel), duration=work, time_cost=tc,
+                                     release=rel, max_seconds=budget_share)
+        corder = np.concatenate([corder, dropped]).astype(int)
+        works = dict(zip(cals, work))
+    else:
+        corder = np.array([0])
+        works = {cals[0]: 0.0}
+    seq = []
+    t_est = 0.0
+    for ci in corder:
+        c = cals[int(ci)]
+        mem = groups[c]
+        if len(mem) > 1:
+            nodes = np.array([P0 + c] + mem)
+            az, el = sky(nodes, t_est)
+            tc = model.pairwise(az, el)
+            rel_n = all_rel[nodes].copy()
+            rel_n[0] = -np.inf
+            order, dropped = nnls_order(tc, 0, duration=dur[nodes], time_cost=tc, release=rel_n, t0=t_est,
+                                        max_seconds=budget_share)
+            order = np.concatenate([order, dropped])
+            mem = [int(nodes[o]) for o in order if o != 0]
+        seq += mem
+        t_est += works[c]
+    return seq
+
+
+def calibrator_summary(info, scans, out, n):
+    """Summary keys of a calibrator-aware schedule."""
+    cs = info["settings"]
+    for sc, p in zip(scans, out):
+        if "phase_cal" in sc:
+            c = info["pointings"][sc["phase_cal"] - info["P0"]]
+            p.extra["phase_calibrator"] = c.name
+            p.extra["phase_calibrator_sep_deg"] = float(great_circle_deg(p.ra_deg, p.dec_deg, c.ra_deg, c.dec_deg))
+    kinds = [p.extra.get("kind", "target") for p in out]
+    cal_s = float(sum(p.exposure_s for p, kd in zip(out, kinds) if kd != "target"))
+    counts = {}
+    for p, kd in zip(out, kinds):
+        if kd != "target":
+            counts[p.name] = counts.get(p.name, 0) + 1
+    serves = {}
+    for p, kd in zip(out, kinds):
+        if kd == "target" and p.extra.get("phase_calibrator"):
+            serves[p.extra["phase_calibrator"]] = serves.get(p.extra["phase_calibrator"], 0) + 1
+    chosen = []
+    for p in out:
+        if p.extra.get("kind", "target") != "target" and p.name not in {c["name"] for c in chosen}:
+            chosen.append({"name": p.name, "kind": p.extra["kind"], "catalog": p.extra["calibrator_catalog"],
+                           "aliases": p.extra["calibrator_aliases"], "code": p.extra["calibrator_code"],
+                           "flux_jy": p.extra["calibrator_flux_jy"], "n_scans": counts[p.name],
+                           "n_target_scans": serves.get(p.name, 0)})
+    setts = {k: getattr(cs, k) for k in ("band", "config", "cycle_s", "phase_scan_s", "flux_scan_s", "setup_s",
+                                         "min_flux_jy", "max_separation_deg", "merge_slack_deg", "codes",
+                                         "phase_calibrator", "flux_calibrator", "flux_at", "ordering",
+                                         "fallback", "split_long")}
+    return {
+        "calibrators": {"settings": setts, "defaults_sources": dict(cs.sources), "chosen": chosen,
+                        "notes": list(info["notes"]), "frequency_ghz": info["freq_ghz"]},
+        "total_calibrator_s": cal_s,
+        "n_calibrator_scans": int(sum(1 for kd in kinds if kd != "target")),
+        "setup_s": float(info["setup_s"]) if scans else 0.0,
+    }

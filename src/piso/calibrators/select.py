@@ -1,0 +1,391 @@
+"""Which calibrators a block uses: settings, per-telescope defaults, and the choice.
+
+Phase (gain) calibrators
+------------------------
+* **VLA**: the NRAO VLA Calibrator List. A source is acceptable in a band and array
+  configuration if its quality code there is in :attr:`CalibratorSettings.codes`
+  (default ``P`` or ``S``: < 3 % and 3-10 % amplitude closure errors, NRAO's "good for
+  phase and amplitude") and its flux density is at least ``min_flux_jy``.
+  The list predates WIDAR and has **no S-band (2-4 GHz) or Ka-band column**. For S band
+  a source must be good in *both* the L (20 cm) and C (6 cm) columns, and its S-band
+  flux is the log-log interpolation of the L and C values at the band centre. Why:
+  S band lies between them; a source's structure seen by the array (resolution grows
+  with frequency: C-band codes guard against resolution on the long baselines) and
+  confusion by other sources in the primary beam (worse at lower frequency: L-band codes
+  guard against it) both change monotonically between the two, so a source good at both
+  ends is good in between. Ka uses K and Q the same way; Ku is the U (2 cm) column.
+  Without a configuration, the code must be acceptable in all four (A, B, C, D).
+* **MeerKAT**: the SARAO astrokat catalogues (``gaincal``/``bpcal`` tags) of the band
+  (UHF list for UHF; the L list for L and for S band, for which no list exists). There
+  are no quality codes (SARAO: "all usable on core, most on all baselines"); the flux is
+  the catalogue's katpoint model, else the ICRF3/RFC value; a source of unknown flux is
+  kept (the list is curated).
+* **ATCA**: the ATCA calibrator list (positions only); the flux is that of the ICRF3/RFC
+  counterpart within 3 arcsec (S/X values interpolated), and a source without one is not
+  used.
+* **Fallback** (``fallback="icrf3"``): where the list has no acceptable source within
+  ``max_separation_deg`` of a target, ICRF3 sources with an RFC flux above the limit
+  (compact on VLBI scales, hence usually good on connected arrays; *not verified per
+  configuration*, code ``V``).
+
+Flux / bandpass calibrators: the VLA's 3C286, 3C147, 3C48, 3C138 (that preference:
+3C286 is the PB2017 anchor and does not vary; the others do); MeerKAT and ATCA's
+PKS 1934-638 and PKS 0408-65. One that is up for its whole scan at the start of the
+block is observed first, else one up at the end is observed last.
+
+Defaults (:data:`DEFAULTS`) carry source tags: ``[V..]`` verified in
+``shared/reference/telescopes/FACTS.md``, ``[R]`` recalled observing practice (VLA
+Guide to Observing, ATCA Users Guide, SARAO practice; not re-checked), ``[E]`` estimate.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import PisoError
+from ..slew import great_circle_deg
+from .flux import standard_flux
+from .readers import VLA_BAND_GHZ, Calibrator, _cached, vlbi_flux
+
+__all__ = ["CalibratorSettings", "DEFAULTS", "VLA_BAND_COLUMNS", "PhaseCandidates", "resolve_settings",
+           "phase_candidates", "flux_candidates", "find_calibrator", "assign_phase_calibrators",
+           "acceptable"]
+
+#: VLA list columns (band letters) used for each VLA receiver band.
+VLA_BAND_COLUMNS = {"P": ("P",), "4": ("P",), "L": ("L",), "S": ("L", "C"), "C": ("C",), "X": ("X",),
+                    "KU": ("U",), "U": ("U",), "K": ("K",), "KA": ("K", "Q"), "Q": ("Q",)}
+
+_R_VLA = "[R] VLA Guide to Observing (calibration: cycle times by band)"
+_R_ATCA = "[R] ATCA Users Guide (calibration strategy)"
+_R_MKAT = "[R] SARAO/astrokat observing practice"
+
+# telescope -> band (upper) -> values; "*" is the telescope default
+DEFAULTS = {
+    "vla": {
+        "*": dict(cycle_s=(900.0, _R_VLA), phase_scan_s=(90.0, "[E] 1-1.5 min per phase-calibrator visit"),
+                  flux_scan_s=(420.0, "[E] 7 min on 3C286-class source: flux and bandpass"),
+                  setup_s=(60.0, "[R] VLA SBs open with a ~1 min setup scan (attenuators/requantizers)"),
+                  min_flux_jy=(0.2, "[E] >0.2 Jy: SNR > 100 per baseline in 1 min at L-X"),
+                  max_separation_deg=(15.0, "[E]"), merge_slack_deg=(2.0, "[E]")),
+        "P": dict(cycle_s=(1800.0, _R_VLA), min_flux_jy=(1.0, "[E] confusion at 90 cm")),
+        "L": dict(cycle_s=(1200.0, _R_VLA)),
+        "S": dict(cycle_s=(900.0, _R_VLA)),
+        "C": dict(cycle_s=(600.0, _R_VLA), max_separation_deg=(10.0, "[E]")),
+        "X": dict(cycle_s=(600.0, _R_VLA), max_separation_deg=(10.0, "[E]"), flux_scan_s=(300.0, "[E]")),
+        "KU": dict(cycle_s=(360.0, _R_VLA), phase_scan_s=(60.0, "[E]"), flux_scan_s=(300.0, "[E]"),
+                   min_flux_jy=(0.3, "[E]"), max_separation_deg=(8.0, "[E]")),
+        "K": dict(cycle_s=(300.0, _R_VLA), phase_scan_s=(60.0, "[E]"), flux_scan_s=(300.0, "[E]"),
+                  min_flux_jy=(0.3, "[E]"), max_separation_deg=(5.0, "[E]")),
+        "KA": dict(cycle_s=(240.0, _R_VLA), phase_scan_s=(60.0, "[E]"), flux_scan_s=(300.0, "[E]"),
+                   min_flux_jy=(0.3, "[E]"), max_separation_deg=(5.0, "[E]")),
+        "Q": dict(cycle_s=(180.0, _R_VLA), phase_scan_s=(60.0, "[E]"), flux_scan_s=(300.0, "[E]"),
+                  min_flux_jy=(0.3, "[E]"), max_separation_deg=(5.0, "[E]")),
+    },
+    "meerkat": {
+        "*": dict(cycle_s=(1800.0, _R_MKAT + ": gain calibrator every 15-30 min at L/UHF"),
+                  phase_scan_s=(120.0, _R_MKAT + ": 1-2 min per gain-calibrator visit"),
+                  flux_scan_s=(600.0, _R_MKAT + ": ~10 min on PKS 1934-638 / 0408-65"),
+                  setup_s=(3.0, "[V8] astrokat simulate.py: 3 s capture initialisation"),
+                  min_flux_jy=(0.2, "[E]"), max_separation_deg=(20.0, "[E]"),
+                  merge_slack_deg=(3.0, "[E]")),
+        "S": dict(cycle_s=(1200.0, "[E] shorter at S band")),
+    },
+    "atca": {
+        "*": dict(cycle_s=(1200.0, _R_ATCA + ": phase calibrator every 15-30 min at 16 cm"),
+                  phase_scan_s=(120.0, _R_ATCA + ": ~2 min per visit"),
+                  flux_scan_s=(600.0, _R_ATCA + ": ~10 min on PKS 1934-638 for the CABB bandpass"),
+                  setup_s=(60.0, "[E] frequency setup at the start of the block"),
+                  min_flux_jy=(0.2, "[E]"), max_separation_deg=(15.0, "[E]"),
+                  merge_slack_deg=(2.0, "[E]")),
+        "C": dict(cycle_s=(900.0, _R_ATCA), flux_scan_s=(300.0, "[E]")),
+        "X": dict(cycle_s=(900.0, _R_ATCA), flux_scan_s=(300.0, "[E]")),
+        "15MM": dict(cycle_s=(600.0, _R_ATCA), phase_scan_s=(90.0, "[E]"), flux_scan_s=(300.0, "[E]"),
+                     max_separation_deg=(8.0, "[E]")),
+        "7MM": dict(cycle_s=(300.0, _R_ATCA), phase_scan_s=(60.0, "[E]"), flux_scan_s=(300.0, "[E]"),
+                    max_separation_deg=(5.0, "[E]")),
+    },
+}
+_GENERIC = dict(cycle_s=(1200.0, "[E]"), phase_scan_s=(120.0, "[E]"), flux_scan_s=(600.0, "[E]"),
+                setup_s=(60.0, "[E]"), min_flux_jy=(0.2, "[E]"), max_separation_deg=(15.0, "[E]"),
+                merge_slack_deg=(2.0, "[E]"))
+
+FLUX_CALIBRATORS = {
+    "vla": ("3C286", "3C147", "3C48", "3C138"),
+    "meerkat": ("1934-638", "0408-658"),
+    "atca": ("1934-638", "0407-658"),
+}
+
+
+@dataclass
+class CalibratorSettings:
+    """What calibrator scans a block gets. ``None`` fields take the telescope/band default."""
+
+    band: str | None = None
+    """Receiver band (default: the plan's ``summary["band"]``)."""
+    config: str | None = None
+    """VLA array configuration A, B, C or D (hybrids such as BnA use the larger, A);
+    None: the code must be acceptable in all four."""
+    cycle_s: float | None = None
+    """Longest time from the end of one phase-calibrator scan to the start of the next
+    with target scans between (the phase-calibrator cycle)."""
+    phase_scan_s: float | None = None
+    flux_scan_s: float | None = None
+    setup_s: float | None = None
+    """Set-up before the first scan (counted in the block)."""
+    min_flux_jy: float | None = None
+    max_separation_deg: float | None = None
+    merge_slack_deg: float | None = None
+    """A target may use a calibrator up to this much farther than its nearest if that
+    calibrator serves more targets (fewer distinct calibrators, fewer visits)."""
+    codes: str = "PS"
+    """Acceptable VLA quality codes."""
+    phase_calibrator: str | None = None
+    """Force one phase calibrator by name for every target."""
+    flux_calibrator: str | None = None
+    """Force the flux/bandpass calibrator by name."""
+    flux_at: str = "auto"
+    """``auto`` (start if one is up then, else end), ``start``, ``end``, ``both`` or ``none``."""
+    ordering: str = "clustered"
+    """``clustered``: targets grouped by phase calibrator, clusters ordered, NNLS in
+    clusters (calibrator-aware). ``global``: the calibrator-blind NNLS order of all
+    targets, with the calibrator visits inserted afterwards (for comparison)."""
+    fallback: str | None = "icrf3"
+    """VLBI list used where the telescope's list has no acceptable source nearby."""
+    split_long: bool = True
+    """Split a target scan longer than the cycle allows into parts."""
+    epoch: float | None = None
+    """Decimal year for the time-variable PB2017 models (default 2017.0)."""
+    sources: dict = dataclasses.field(default_factory=dict)
+    """Filled by :func:`resolve_settings`: the source tag of every default used."""
+
+    def __post_init__(self):
+        if self.flux_at not in ("auto", "start", "end", "both", "none"):
+            raise PisoError(f"CalibratorSettings: flux_at must be auto, start, end, both or none, not {self.flux_at!r}")
+        if self.ordering not in ("clustered", "global"):
+            raise PisoError(f"CalibratorSettings: ordering must be 'clustered' or 'global', not {self.ordering!r}")
+        if self.config is not None:
+            c = str(self.config).strip().upper()
+            c = c.split("N")[-1] if "N" in c else c  # BnA -> A, CnB -> B, DnC -> C
+            if c not in ("A", "B", "C", "D"):
+                raise PisoError(f"CalibratorSettings: config must be A, B, C, D (or a hybrid like BnA), not {self.config!r}")
+            self.config = c
+        for k in ("cycle_s", "phase_scan_s", "flux_scan_s", "setup_s", "min_flux_jy", "max_separation_deg",
+                  "merge_slack_deg"):
+            v = getattr(self, k)
+            if v is not None:
+                if hasattr(v, "unit"):
+                    unit = "s" if k.endswith("_s") else "deg" if k.endswith("_deg") else "Jy"
+                    v = v.to_value(unit)
+                v = float(v)
+                if not (np.isfinite(v) and v >= 0) or (k in ("cycle_s", "phase_scan_s") and v <= 0):
+                    raise PisoError(f"CalibratorSettings: {k} must be positive, not {v}")
+                setattr(self, k, v)
+        bad = set(str(self.codes).upper()) - set("PSWCX?")
+        if bad or not self.codes:
+            raise PisoError(f"CalibratorSettings: codes must be letters of P S W C X ?, not {self.codes!r}")
+        self.codes = str(self.codes).upper()
+
+
+def resolve_settings(settings, telescope, band):
+    """A copy of ``settings`` with every None default filled for ``telescope``/``band``."""
+    name = telescope.name.lower()
+    band = str(settings.band or band or "").strip()
+    table = DEFAULTS.get(name, {})
+    merged = dict(_GENERIC)
+    merged.update(table.get("*", {}))
+    merged.update(table.get(band.upper(), {}))
+    out = dataclasses.replace(settings, band=band, sources=dict(settings.sources))
+    for k, (value, src) in merged.items():
+        if getattr(out, k) is None:
+            setattr(out, k, float(value))
+            out.sources[k] = src
+        else:
+            out.sources.setdefault(k, "given")
+    return out
+
+
+# ---------------------------------------------------------------------------------------
+
+@dataclass
+class PhaseCandidates:
+    """Acceptable phase calibrators of a telescope/band/configuration, as arrays."""
+
+    cals: list
+    ra: np.ndarray
+    dec: np.ndarray
+    flux_jy: np.ndarray
+    code: list
+    """Per source: the codes used, e.g. ``"L:PPPP C:SSSP"`` (VLA), ``"gaincal"``, ``"V"``."""
+    catalog: list
+
+
+def _configs(config):
+    return ("A", "B", "C", "D") if config is None else (config,)
+
+
+def acceptable(cal, band, config=None, codes="PS"):
+    """True if a VLA-list record is good in ``band`` (VLA receiver band name) and
+    ``config`` (None: all four) with one of ``codes``; with the codes string."""
+    cols = VLA_BAND_COLUMNS.get(str(band).upper())
+    if cols is None:
+        raise PisoError(f"VLA band {band!r}: no VLA list column for it ({', '.join(VLA_BAND_COLUMNS)})")
+    text = []
+    for col in cols:
+        b = cal.bands.get(col)
+        if b is None:
+            return False, ""
+        got = [b.codes.get(c, "?") for c in _configs(config)]
+        text.append(f"{col}:{''.join(b.codes.get(c, '-') for c in 'ABCD')}")
+        if not all(g in codes for g in got):
+            return False, " ".join(text)
+    return True, " ".join(text)
+
+
+def vla_band_flux(cal, band, freq_ghz):
+    """VLA-list flux at ``freq_ghz`` from the band's columns (log-log between two)."""
+    cols = VLA_BAND_COLUMNS[str(band).upper()]
+    pts = [(VLA_BAND_GHZ[c], cal.bands[c].flux_jy) for c in cols if c in cal.bands]
+    pts = [(f, s) for f, s in pts if s is not None and s > 0]
+    if not pts:
+        return float("nan")
+    if len(pts) == 1:
+        return float(pts[0][1])
+    (f1, s1), (f2, s2) = pts[0], pts[-1]
+    w = (math.log10(freq_ghz) - math.log10(f1)) / (math.log10(f2) - math.log10(f1))
+    return float(10 ** (math.log10(s1) + w * (math.log10(s2) - math.log10(s1))))
+
+
+def _icrf3_index():
+    ic = _cached("icrf3")
+    return ic, np.array([c.ra_deg for c in ic]), np.array([c.dec_deg for c in ic])
+
+
+def _vlbi_counterparts(cals, radius_arcsec=3.0):
+    """The ICRF3 record within ``radius_arcsec`` of each record (None if none)."""
+    ic, ra, dec = _icrf3_index()
+    out = []
+    for a in range(0, len(cals), 256):
+        chunk = cals[a:a + 256]
+        cra = np.array([c.ra_deg for c in chunk])[:, None]
+        cdec = np.array([c.dec_deg for c in chunk])[:, None]
+        d = great_circle_deg(cra, cdec, ra[None, :], dec[None, :]) * 3600.0
+        i = np.argmin(d, axis=1)
+        out += [ic[j] if d[r, j] <= radius_arcsec else None for r, j in enumerate(i)]
+    return out
+
+
+def phase_candidates(telescope, settings, freq_ghz):
+    """The list calibrators acceptable as phase calibrators (see the module docstring)."""
+    name = telescope.name.lower()
+    band = settings.band
+    cals, flux, code = [], [], []
+    if name == "vla":
+        for c in _cached("vla"):
+            ok, text = acceptable(c, band, settings.config, settings.codes)
+            if not ok:
+                continue
+            s = vla_band_flux(c, band, freq_ghz)
+            if not s >= settings.min_flux_jy:
+                continue
+            cals.append(c), flux.append(s), code.append(text)
+    elif name == "meerkat":
+        recs = _cached("meerkat", "UHF" if band.upper() in ("UHF", "U") else "L")
+        for c, v in zip(recs, _vlbi_counterparts(recs)):
+            if not ({"gaincal", "bpcal"} & set(c.tags)):
+                continue
+            s = standard_flux(c, freq_ghz)
+            if not np.isfinite(s):
+                s = vlbi_flux(v, freq_ghz) if v is not None else float("nan")
+            if np.isfinite(s) and s < settings.min_flux_jy:
+                continue
+            cals.append(c), flux.append(s), code.append(" ".join(c.tags))
+    elif name == "atca":
+        recs = _cached("atca")
+        for c, v in zip(recs, _vlbi_counterparts(recs)):
+            s = vlbi_flux(v, freq_ghz) if v is not None else float("nan")
+            if not s >= settings.min_flux_jy:
+                continue
+            cals.append(c), flux.append(s), code.append("atca_cal+rfc")
+    return _pack(cals, flux, code)
+
+
+def vlbi_candidates(settings, freq_ghz, exclude=None):
+    """ICRF3 sources with an RFC flux at ``freq_ghz`` above the limit (the fallback)."""
+    cals, flux, code = [], [], []
+    for c in _cached("icrf3"):
+        s = vlbi_flux(c, freq_ghz)
+        if s >= settings.min_flux_jy:
+            cals.append(c), flux.append(s), code.append("V")
+    out = _pack(cals, flux, code)
+    if exclude is not None and len(exclude.cals) and len(out.cals):
+        d = great_circle_deg(out.ra[:, None], out.dec[:, None], exclude.ra[None, :], exclude.dec[None, :])
+        keep = d.min(axis=1) > 1.0 / 60.0
+        out = _pack([c for c, k in zip(out.cals, keep) if k], out.flux_jy[keep], [t for t, k in zip(out.code, keep) if k])
+    return out
+
+
+def _pack(cals, flux, code):
+    return PhaseCandidates(list(cals), np.array([c.ra_deg for c in cals], float),
+                           np.array([c.dec_deg for c in cals], float), np.asarray(flux, float), list(code),
+                           [c.catalog for c in cals])
+
+
+def _all_records(telescope, band):
+    name = telescope.name.lower()
+    if name == "vla":
+        recs = list(_cached("vla"))
+    elif name == "meerkat":
+        recs = list(_cached("meerkat", "UHF" if str(band).upper() in ("UHF", "U") else "L"))
+        recs += list(_cached("meerkat", "L"))
+    elif name == "atca":
+        recs = list(_cached("atca")) + list(_cached("meerkat", "L"))
+    else:
+        recs = []
+    return recs + list(_cached("icrf3"))
+
+
+def find_calibrator(telescope, name, band=None):
+    """The record called ``name`` (any alias; ``PKS`` prefix and case ignored) in the
+    telescope's list, else in the MeerKAT and ICRF3 lists."""
+    for c in _all_records(telescope, band):
+        if c.matches(name):
+            return c
+    raise PisoError(f"calibrator {name!r} is not in the {telescope.name} calibrator list (nor in ICRF3)")
+
+
+def flux_candidates(telescope, settings):
+    """The flux/bandpass calibrators of the telescope, in order of preference."""
+    if settings.flux_calibrator:
+        return [find_calibrator(telescope, settings.flux_calibrator, settings.band)]
+    names = FLUX_CALIBRATORS.get(telescope.name.lower(), ())
+    return [find_calibrator(telescope, n, settings.band) for n in names]
+
+
+def assign_phase_calibrators(ra, dec, cand, max_sep, slack):
+    """Index into ``cand`` of each target's calibrator (-1: none within ``max_sep``).
+
+    Start from the nearest; then a target moves to a calibrator at most ``slack`` deg
+    farther than its nearest if that one serves more targets (three passes), so that
+    fewer distinct calibrators are visited.
+    """
+    ra, dec = np.asarray(ra, float), np.asarray(dec, float)
+    if ra.size == 0 or len(cand.cals) == 0:
+        return np.full(ra.size, -1), np.full(ra.size, np.nan)
+    sep = great_circle_deg(ra[:, None], dec[:, None], cand.ra[None, :], cand.dec[None, :])
+    near = sep.min(axis=1)
+    assign = np.argmin(sep, axis=1)
+    for _ in range(3):
+        counts = np.bincount(assign, minlength=len(cand.cals)).astype(float)
+        ok = sep <= near[:, None] + slack
+        score = np.where(ok, counts[None, :] - 1e-3 * sep, -np.inf)
+        new = np.argmax(score, axis=1)
+        if np.array_equal(new, assign):
+            break
+        assign = new
+    s = sep[np.arange(ra.size), assign]
+    assign = np.where(s <= max_sep, assign, -1)
+    return assign, s
