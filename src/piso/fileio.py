@@ -14,7 +14,7 @@ __all__ = ["write_files", "to_plain"]
 
 
 def write_files(texts, *, force=False):
-    """Write ``{path: text}`` atomically (temp file in the same folder, then ``os.replace``).
+    """Write ``{path: text or bytes}`` atomically (temp file in the same folder, then ``os.replace``).
 
     Every path is checked before anything is written, so a refused export writes nothing.
 
@@ -39,7 +39,8 @@ def write_files(texts, *, force=False):
     for path, text in zip(paths, texts.values()):
         fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
         try:
-            with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as f:
+            binary = isinstance(text, (bytes, bytearray))
+            with (os.fdopen(fd, "wb") if binary else os.fdopen(fd, "w", encoding="utf-8", newline="\n")) as f:
                 f.write(text)
                 f.flush()
                 os.fsync(f.fileno())

@@ -29,14 +29,15 @@ great-circle segment per slew), ``'first-pointing'``, ``'galaxies'``,
 
 from __future__ import annotations
 
+import io
 import os
-import tempfile
 import warnings
 from pathlib import Path
 
 import numpy as np
 
 from .errors import PisoError
+from .fileio import write_files
 from .slew import great_circle_deg
 
 __all__ = ["ALLSKY_DEG", "plot_cumulative", "plot_sky", "save", "slew_steps_deg"]
@@ -756,20 +757,9 @@ def save(fig, path, *, force=False, dpi=150):
     fmt = _SAVE_FORMATS.get(path.suffix.lower())
     if fmt is None:
         raise PisoError(f"{path}: figures are saved as .png, .pdf or .svg")
-    if path.exists() and not force:
+    if path.exists() and not force:  # refuse before drawing
         raise PisoError(f"{path} exists; use --force to overwrite")
-    if not path.parent.is_dir():
-        raise PisoError(f"folder {path.parent} does not exist (for {path})")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=path.suffix, dir=path.parent)
-    os.close(fd)
-    umask = os.umask(0)
-    os.umask(umask)
-    try:
-        fig.savefig(tmp, format=fmt, dpi=dpi, metadata=None)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format=fmt, dpi=dpi, metadata=None)
+    write_files({path: buffer.getvalue()}, force=force)
     return path
