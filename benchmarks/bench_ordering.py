@@ -7,12 +7,13 @@ it compares, on the same pointings and the same first pointing, the total slew i
 degrees on the sky (the paper's figure) of
 
 * the order in which the planner chose them (what a galaxy-ranked observer would do),
-* NNLS (piso.ordering.nnls_order: nearest neighbour + 2-opt/Or-opt, 4 restarts),
+* NNLS (piso.ordering.nnls_order: nearest neighbour + 2-opt/Or-opt with neighbour lists, 4 restarts,
+  iterated local search with double-bridge kicks within the default 1 s),
 * LKH-3 (elkai, benchmark-only dependency: ``pip install elkai``), an open path with the
   same start (dummy-node reduction),
 
 and the galaxy-ranked plan's own slew in rank order. It also times NNLS on 300
-random pointings. Goals: NNLS within 3 % of LKH and >= 5x less slew than ranked on
+random pointings (three draws; the first is the one the issue quotes). Goals: NNLS within 3 % of LKH and >= 5x less slew than ranked on
 events with >= 30 pointings; ordering <= 1 s for 300 pointings.
 
     python benchmarks/bench_ordering.py [--galaxies 10000]
@@ -93,16 +94,17 @@ def main():
         rk = path_cost(gc_matrix(rra, rdec), np.arange(rra.size))
         print(f"{name:34s} {n:5d} {chosen:11.1f}d {nn:7.1f}d {lkh:7.1f}d {nn / max(lkh, 1e-9):8.3f} "
               f"{t_nnls:6.2f}s {rra.size:11d} {rk:10.1f}d {rk / max(nn, 1e-9):11.1f}")
-    rng = np.random.default_rng(0)
-    ra = 150 + rng.uniform(-10, 10, 300)
-    dec = rng.uniform(-10, 10, 300)
-    cost = gc_matrix(ra, dec)
-    t = time.perf_counter()
-    order, _ = nnls_order(cost, 0)
-    dt = time.perf_counter() - t
-    lkh = path_cost(cost, lkh_open_path(cost, 0))
-    print(f"300 random pointings in a 20 deg patch: NNLS {path_cost(cost, order):.1f} deg in {dt:.2f} s; "
-          f"LKH-3 {lkh:.1f} deg; ratio {path_cost(cost, order) / lkh:.3f}")
+    for seed in (0, 1, 2):
+        rng = np.random.default_rng(seed)
+        ra = 150 + rng.uniform(-10, 10, 300)
+        dec = rng.uniform(-10, 10, 300)
+        cost = gc_matrix(ra, dec)
+        t = time.perf_counter()
+        order, _ = nnls_order(cost, 0)
+        dt = time.perf_counter() - t
+        lkh = path_cost(cost, lkh_open_path(cost, 0))
+        print(f"300 random pointings in a 20 deg patch (seed {seed}): NNLS {path_cost(cost, order):.1f} deg "
+              f"in {dt:.2f} s; LKH-3 {lkh:.1f} deg; ratio {path_cost(cost, order) / lkh:.3f}")
 
 
 if __name__ == "__main__":

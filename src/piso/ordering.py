@@ -29,39 +29,53 @@ Algorithm (:func:`nnls_order`)
    What is left when no unvisited pointing is feasible is tried again by
    cheapest feasible insertion anywhere in the path; what still does not fit
    is returned in ``dropped``.
-3. **Local search** on the open path with the first pointing fixed, until a
-   full pass improves nothing or ``max_seconds`` is spent:
+3. **Local search** on the open path with the first pointing fixed, with
+   neighbour lists (the ``neighbours`` nearest pointings of each, 10 by
+   default) and a queue of pointings to look at (initially all, then those
+   whose edges changed):
 
-   * 2-opt: reverse ``order[i..j]`` (``j`` may be the last position, where an
-     open path has no closing edge). For each ``i`` the deltas of all ``j``
-     are evaluated at once (numpy); the most improving feasible ``j`` is
-     applied and the scan goes on with the next ``i`` (first improvement over
-     ``i``, best over ``j``).
-   * Or-opt: move a segment of 1–3 pointings, forwards or reversed, to any
-     other place in the path, again all places at once per segment.
+   * 2-opt: make a pointing adjacent to one of its near pointings by reversing
+     the section between them (both for the edge after it and the edge before
+     it), or reverse the whole tail after it (an open path has no closing
+     edge);
+   * Or-opt: move a segment of 1-3 pointings that begins or ends at it,
+     forwards or reversed, next to a near pointing of either end.
 
-   A move is applied only if it lowers the cost by more than a relative
-   1e-12 and, with deadlines, the whole timeline stays feasible (checked in
-   O(n) with the max-plus recursion of :func:`timeline`). Asymmetric costs
-   are handled (the reversal of a segment changes its inner edges).
-4. **Restarts** (``n_starts``, default 4): steps 2–3 are run again with the
-   second pointing forced to the 2nd, 3rd, … nearest of the start, and the
-   path with the fewest dropped pointings, then the lowest cost, is kept.
-   With a fixed first pointing the main failure of NN + local search is
-   leaving the start in the wrong direction, which no 2-opt/Or-opt move
-   repairs; the restarts cut the share of random 4–10 point sets more than
-   3 % above the optimum from ~3 % to ~0.4 % (measured against
-   :func:`best_path_exact`). Restart 0 is the plain nearest-neighbour path,
-   so the result is never worse than NN followed by local search.
+   The best improving move around a pointing is applied if, with deadlines,
+   the whole timeline stays feasible (checked in O(n) with the max-plus
+   recursion of :func:`timeline`; up to 6 candidates are tried). Every delta
+   is O(1); asymmetric costs are handled (the inner edges of a reversed
+   section from prefix sums). ``local_search`` selects the move types.
+4. **Restarts** (``n_starts``, default 4): steps 2-3 are run again with the
+   second pointing forced to the 2nd, 3rd, ... nearest of the start. With a
+   fixed first pointing the main failure of NN + local search is leaving the
+   start in the wrong direction; restart 0 is the plain nearest-neighbour
+   path, so the result is never worse than NN followed by local search.
+5. **Iterated local search** on each distinct restart path, the shortest
+   first: a kick swaps two adjacent random sections of at most 50 pointings
+   (the open-path double bridge, the first pointing fixed), the local search
+   of step 3 repairs the path from the pointings around the cuts, and the
+   result is kept if it is shorter (with deadlines: only feasible kicks and
+   moves). It stops after ``kicks`` kicks (default 100 per pointing), after as
+   many kicks without improvement as there are pointings, or when
+   ``max_seconds`` is spent. The random stream of a run depends only on its
+   starting path, so the result does not depend on the other restarts and is
+   reproducible when the time limit is not reached. The path with the fewest
+   dropped pointings, then the lowest cost, is returned.
 
-The ``max_seconds`` limit is shared by the restarts; when it is reached the
-result depends on the machine's speed. 300 random points need ~0.35 s
-without time windows; with deadlines and releases the feasibility checks
-can use the whole default 1 s (measured on the development machine).
+With up to ~20 pointings everything ends in milliseconds, far from the time
+limit (random 4-10 point sets: the optimum in all of 300, measured against
+:func:`best_path_exact`). With hundreds of pointings the iterated local search
+uses the whole ``max_seconds`` (default 1 s), the first restart taking most of
+it; on the shared real maps (100-360 pointings) and on 300 random points the
+path is then within ~1-1.5 % of LKH-3 (``benchmarks/bench_ordering.py``).
+Under a tight limit or on a loaded machine the result depends on the machine's
+speed.
 """
 
 from __future__ import annotations
 
+import random as _random
 import time as _time
 
 import numpy as np
@@ -69,6 +83,8 @@ import numpy as np
 __all__ = ["best_path_exact", "nnls_order", "path_cost", "timeline"]
 
 LOCAL_SEARCHES = ("2opt+oropt", "2opt", "oropt", "none")
+_KICK_LEN = 50  # longest segment moved by a kick
+_PATIENCE = 1  # kicks without improvement, per pointing, before the search stops
 
 
 def path_cost(cost, order):
@@ -178,95 +194,231 @@ def best_path_exact(cost, start=None):
     return np.asarray(order[::-1], dtype=np.intp), total
 
 
-class _Path:
-    """An open path under local search, with feasibility of its timeline."""
+class _Fast:
+    """Open path under neighbour-list local search and iterated local search (pure Python lists).
 
-    def __init__(self, order, cost, tc, dur, rel, dl, t0, eps):
-        self.o = np.asarray(order, dtype=np.intp)
-        self.c, self.tc, self.dur, self.rel, self.dl, self.t0 = cost, tc, dur, rel, dl, t0
-        self.symmetric = np.allclose(cost, cost.T)
+    Moves are looked for only around *dirty* pointings (a queue, "don't-look
+    bits"): for a pointing ``a``, 2-opt moves that make ``a`` adjacent to one of
+    its ``k`` nearest pointings (both the edge after and the edge before ``a``,
+    and the reversal of the whole tail after ``a``), and Or-opt moves of the
+    segments of 1-3 pointings that begin or end at ``a``, forwards or reversed,
+    to a place next to a near pointing of either end. Every delta is O(1)
+    (asymmetric costs: the reversed inner edges from prefix sums, rebuilt after
+    each applied move). The first pointing never moves.
+    """
+
+    def __init__(self, order, cost, near, feasible, eps, use2=True, use_or=True, or_neighbours=6):
+        self.C = cost.tolist()
+        self.near_or = [row[:or_neighbours] for row in near]
+        self.sym = bool(np.allclose(cost, cost.T))
+        self.near = near
+        self.feasible = feasible
         self.eps = eps
+        self.use2, self.use_or = use2, use_or
+        self.set(list(int(x) for x in order))
 
-    def feasible(self, o):
-        if self.dl is None:
-            return True
-        f = timeline(o, self.tc, self.dur, self.rel, self.t0)
-        return bool(np.all(f <= self.dl[o] + 1e-9))
+    def set(self, o):
+        self.o = o
+        self.pos = [0] * len(self.C)
+        for k, x in enumerate(o):
+            self.pos[x] = k
+        if not self.sym:
+            C = self.C
+            f, b, sf, sb = [0.0], [0.0], 0.0, 0.0
+            for t in range(len(o) - 1):
+                sf += C[o[t]][o[t + 1]]
+                sb += C[o[t + 1]][o[t]]
+                f.append(sf)
+                b.append(sb)
+            self.fwd, self.bwd = f, b
 
-    def _try(self, deltas, build):
-        """Apply the best feasible of up to 8 improving candidates; True if applied."""
-        idx = np.flatnonzero(deltas < -self.eps)
-        if idx.size == 0:
-            return False
-        for k in idx[np.argsort(deltas[idx])][:8]:
-            o = build(int(k))
-            if self.feasible(o):
-                self.o = o
-                return True
-        return False
+    def cost(self, o=None):
+        o = self.o if o is None else o
+        C = self.C
+        return sum(C[o[t]][o[t + 1]] for t in range(len(o) - 1))
 
-    def two_opt_pass(self, deadline_at):
-        c, improved = self.c, False
-        n = self.o.size
-        for i in range(1, n - 1):
-            if _time.perf_counter() > deadline_at:
+    def _rev(self, s, e):
+        """Change of the inner edges when ``o[s..e]`` is reversed."""
+        if self.sym or e <= s:
+            return 0.0
+        return (self.bwd[e] - self.bwd[s]) - (self.fwd[e] - self.fwd[s])
+
+    def _candidates(self, a):
+        """Improving moves around ``a``: (delta, kind, args)."""
+        C, o, pos, eps = self.C, self.o, self.pos, self.eps
+        n = len(o)
+        i = pos[a]
+        out = []
+        if self.use2:
+            a1 = o[i + 1] if i < n - 1 else -1
+            a0 = o[i - 1] if i >= 1 else -1
+            if 0 <= i < n - 2:  # reverse the whole tail after a
+                last = o[n - 1]
+                d = C[a][last] - C[a][a1] + self._rev(i + 1, n - 1)
+                if d < -eps:
+                    out.append((d, 0, i + 1, n - 1))
+            for b in self.near[a]:
+                j = pos[b]
+                if a1 >= 0 and j > i + 1:  # a -> b, reverse o[i+1..j]
+                    d = C[a][b] - C[a][a1] + self._rev(i + 1, j)
+                    if j < n - 1:
+                        bn = o[j + 1]
+                        d += C[a1][bn] - C[b][bn]
+                    if d < -eps:
+                        out.append((d, 0, i + 1, j))
+                elif j < i - 1:  # b -> a, reverse o[j+1..i]
+                    b1 = o[j + 1]
+                    d = C[b][a] - C[b][b1] + self._rev(j + 1, i)
+                    if a1 >= 0:
+                        d += C[b1][a1] - C[a][a1]
+                    if d < -eps:
+                        out.append((d, 0, j + 1, i))
+                if a0 >= 0 and j > i + 1:  # a0 -> b0 and a -> b, reverse o[i..j-1]
+                    b0 = o[j - 1]
+                    d = C[a0][b0] + C[a][b] - C[a0][a] - C[b0][b] + self._rev(i, j - 1)
+                    if d < -eps:
+                        out.append((d, 0, i, j - 1))
+                elif a0 >= 0 and 1 <= j < i - 1:  # b0 -> a0 and b -> a, reverse o[j..i-1]
+                    b0 = o[j - 1]
+                    d = C[b0][a0] + C[b][a] - C[b0][b] - C[a0][a] + self._rev(j, i - 1)
+                    if d < -eps:
+                        out.append((d, 0, j, i - 1))
+        if self.use_or:
+            near_or = self.near_or
+            for L in (1, 2, 3):
+                for s in ((i,) if L == 1 else (i, i - L + 1)):
+                    e = s + L - 1
+                    if s < 1 or e > n - 1:
+                        continue
+                    p = o[s - 1]
+                    s0, s1 = o[s], o[e]
+                    if e < n - 1:
+                        q = o[e + 1]
+                        gain = C[p][s0] + C[s1][q] - C[p][q]
+                    else:
+                        q = -1
+                        gain = C[p][s0]
+                    inner = self._rev(s, e) if L > 1 else 0.0
+                    Cs0, Cs1 = C[s0], C[s1]
+                    for b in (near_or[s0] + near_or[s1] if L > 1 else near_or[s0]):
+                        jb = pos[b]
+                        if s <= jb <= e:
+                            continue
+                        # the edges (u, v) next to b of the path without the segment
+                        for u, v in ((b, q if jb + 1 == s else (o[jb + 1] if jb < n - 1 else -1)),
+                                     ((p if jb - 1 == e else o[jb - 1]) if jb >= 1 else -1, b)):
+                            if u < 0 or (u == p and v == q):
+                                continue
+                            Cu = C[u]
+                            if v >= 0:
+                                uv = Cu[v] + gain
+                                d = Cu[s0] + Cs1[v] - uv
+                                if d < -eps:
+                                    out.append((d, 1, s, e, u, False))
+                                if L > 1:
+                                    d = Cu[s1] + Cs0[v] - uv + inner
+                                    if d < -eps:
+                                        out.append((d, 1, s, e, u, True))
+                            else:
+                                d = Cu[s0] - gain
+                                if d < -eps:
+                                    out.append((d, 1, s, e, u, False))
+                                if L > 1:
+                                    d = Cu[s1] + inner - gain
+                                    if d < -eps:
+                                        out.append((d, 1, s, e, u, True))
+        return out
+
+    def _build(self, mv):
+        o = self.o
+        if mv[1] == 0:
+            s, e = mv[2], mv[3]
+            new = o[:s] + o[s:e + 1][::-1] + o[e + 1:]
+            touched = [o[s - 1], o[s], o[e]] + ([o[e + 1]] if e + 1 < len(o) else [])
+            return new, touched
+        _, _, s, e, u, rev = mv
+        seg = o[s:e + 1]
+        if rev:
+            seg = seg[::-1]
+        k = self.pos[u]
+        if k < s:
+            new = o[:k + 1] + seg + o[k + 1:s] + o[e + 1:]
+        else:
+            new = o[:s] + o[e + 1:k + 1] + seg + o[k + 1:]
+        touched = [o[s - 1], o[s], o[e], u] + ([o[e + 1]] if e + 1 < len(o) else [])
+        return new, touched
+
+    def improve(self, a):
+        """Apply the best feasible improving move around ``a``; the pointings touched, or None."""
+        cands = self._candidates(a)
+        if not cands:
+            return None
+        cands.sort(key=lambda m: m[0])
+        for mv in cands[:6]:
+            new, touched = self._build(mv)
+            if self.feasible is None or self.feasible(new):
+                self.set(new)
+                self.value += mv[0]
+                return touched
+        return None
+
+    def descend(self, dirty, stop_at):
+        """Local search from the dirty pointings until none improves (or the time is up)."""
+        from collections import deque
+
+        queue = deque(dict.fromkeys(dirty))
+        inq = set(queue)
+        clock = _time.perf_counter
+        while queue:
+            if clock() > stop_at:
+                return False
+            a = queue.popleft()
+            inq.discard(a)
+            touched = self.improve(a)
+            if touched is not None:
+                for x in touched + [a]:
+                    if x not in inq:
+                        inq.add(x)
+                        queue.append(x)
+        return True
+
+    def ils(self, kicks, patience, max_len, rng, stop_at):
+        """Iterated local search: segment-swap (double-bridge) kicks, kept when the path gets shorter."""
+        n = len(self.o)
+        if n < 4:
+            return
+        best, best_value = list(self.o), self.value
+        since = 0
+        for _ in range(kicks):
+            if since >= patience or _time.perf_counter() > stop_at:
                 break
-            o = self.o
-            j = np.arange(i + 1, n)
-            a, b = o[i - 1], o[i]
-            d = c[a, o[j]] - c[a, b]
-            inner = j < n - 1
-            jn = j[inner]
-            d[inner] += c[b, o[jn + 1]] - c[o[jn], o[jn + 1]]
-            if not self.symmetric:
-                fwd = np.concatenate([[0.0], np.cumsum(c[o[:-1], o[1:]])])
-                bwd = np.concatenate([[0.0], np.cumsum(c[o[1:], o[:-1]])])
-                d += (bwd[j] - bwd[i]) - (fwd[j] - fwd[i])
-            build = lambda k, o=o, i=i, j=j: np.concatenate([o[:i], o[i:j[k] + 1][::-1], o[j[k] + 1:]])
-            improved |= self._try(d, build)
-        return improved
-
-    def or_opt_pass(self, deadline_at):
-        c, improved = self.c, False
-        for seg_len in (1, 2, 3):
-            i = 1
-            while i + seg_len <= self.o.size:
-                if _time.perf_counter() > deadline_at:
-                    return improved
-                o = self.o
-                n = o.size
-                seg = o[i:i + seg_len]
-                s0, s1 = seg[0], seg[-1]
-                prev = o[i - 1]
-                removed = c[prev, s0]
-                if i + seg_len < n:
-                    removed += c[s1, o[i + seg_len]] - c[prev, o[i + seg_len]]
-                rest = np.concatenate([o[:i], o[i + seg_len:]])
-                m = rest.size
-                p = np.arange(m)  # insert after rest[p]
-                inner = p < m - 1
-                base = np.zeros(m)
-                base[inner] = -c[rest[p[inner]], rest[p[inner] + 1]]
-                nxt = rest[np.minimum(p + 1, m - 1)]
-                fwd = c[rest, s0] + base + np.where(inner, c[s1, nxt], 0.0)
-                rev = c[rest, s1] + base + np.where(inner, c[s0, nxt], 0.0)
-                if seg_len > 1 and not self.symmetric:
-                    rev += c[seg[1:], seg[:-1]].sum() - c[seg[:-1], seg[1:]].sum()
-                d = np.concatenate([fwd, rev]) - removed
-                d[i - 1] = np.inf  # back where it was, unchanged
-                if seg_len == 1:
-                    d[m:] = np.inf  # a single pointing reversed is itself
-
-                def build(k, rest=rest, seg=seg, m=m):
-                    s = seg if k < m else seg[::-1]
-                    q = k % m
-                    return np.concatenate([rest[:q + 1], s, rest[q + 1:]])
-
-                if self._try(d, build):
-                    improved = True
-                else:
-                    i += 1
-        return improved
+            o = best
+            s = rng.randrange(1, n - 1)
+            room = n - s
+            if room < 2:
+                since += 1
+                continue
+            l1 = rng.randint(1, min(max_len, room - 1))
+            l2 = rng.randint(1, min(max_len, room - l1))
+            m, e = s + l1, s + l1 + l2
+            new = o[:s] + o[m:e] + o[s:m] + o[e:]
+            if self.feasible is not None and not self.feasible(new):
+                since += 1
+                continue
+            C = self.C
+            d = C[o[s - 1]][o[m]] + C[o[e - 1]][o[s]] - C[o[s - 1]][o[s]] - C[o[m - 1]][o[m]]
+            if e < n:
+                d += C[o[m - 1]][o[e]] - C[o[e - 1]][o[e]]
+            self.set(new)
+            self.value = best_value + d
+            dirty = [o[s - 1], o[s], o[m - 1], o[m], o[e - 1]] + ([o[e]] if e < n else [])
+            self.descend(dirty, stop_at)
+            if self.value < best_value - self.eps:
+                best, best_value, since = list(self.o), self.value, 0
+            else:
+                since += 1
+        self.set(best)
+        self.value = best_value
 
 
 def _insert_dropped(order, dropped, cost, tc, dur, rel, dl, t0, deadline_at):
@@ -295,7 +447,8 @@ def _insert_dropped(order, dropped, cost, tc, dur, rel, dl, t0, deadline_at):
 
 
 def nnls_order(cost, start=None, *, deadline=None, duration=None, time_cost=None, t0=0.0,
-               release=None, urgency_s=None, local_search="2opt+oropt", n_starts=4, max_seconds=1.0):
+               release=None, urgency_s=None, local_search="2opt+oropt", n_starts=4, max_seconds=1.0,
+               kicks=None, neighbours=10):
     """Order pointings on an open path: nearest neighbour, then local search.
 
     See the module docstring for the exact rules.
@@ -328,6 +481,11 @@ def nnls_order(cost, start=None, *, deadline=None, duration=None, time_cost=None
         Nearest-neighbour restarts (step 4); 1 for the plain NN (+ local search).
     max_seconds : float
         Wall-clock limit of the whole call (the local search stops there).
+    kicks : int, optional
+        Kicks of the iterated local search per restart (step 5); default 100
+        per pointing; 0 for none (NN + local search only).
+    neighbours : int
+        Near pointings looked at per pointing by the local search.
 
     Returns
     -------
@@ -395,20 +553,36 @@ def nnls_order(cost, start=None, *, deadline=None, duration=None, time_cost=None
     # pointing to the 2nd, 3rd, ... nearest of the start (the way the path leaves it)
     near = np.argsort(np.where(np.arange(n) == start, np.inf, c[start]), kind="stable")
     seconds = [None] + list(near[1:max(1, min(int(n_starts), n - 1))])
-    best = None
-    for k, second in enumerate(seconds):
-        # share the time left between the restarts still to run
-        stop_at = _time.perf_counter() + (deadline_at - _time.perf_counter()) / (len(seconds) - k)
-        order, dropped = _nn_ls(c, start, second, timed, tc, dur, rel, dl, t0, urgency_s,
-                                local_search, stop_at)
-        key = (len(dropped), path_cost(c, order))
-        if best is None or key < best[0]:
-            best = (key, order, dropped)
+    # NN + local search from every restart, then the iterated local search on each, the
+    # shortest first: each runs until its kick count or patience is spent or the time is up
+    # (with few pointings all of them finish; with many the first takes the time)
+    runs = []
+    for second in seconds:
+        order, dropped, fast = _nn_ls(c, start, second, timed, tc, dur, rel, dl, t0, urgency_s,
+                                      local_search, deadline_at, neighbours)
+        runs.append([(len(dropped), path_cost(c, order)), order, dropped, fast])
+    done = set()
+    for run in sorted(runs, key=lambda r: r[0]):
+        fast = run[3]
+        key = tuple(run[1].tolist())
+        if fast is None or key in done:  # the same path would give the same result
+            continue
+        done.add(key)
+        m = len(fast.o)
+        n_kicks = 100 * m if kicks is None else int(kicks)
+        if n_kicks > 0 and m >= 4:
+            # the kicks' random stream depends only on the path, so a run is reproducible
+            fast.ils(n_kicks, patience=max(12, _PATIENCE * m), max_len=max(1, min(_KICK_LEN, m // 3)),
+                     rng=_random.Random(hash(key)), stop_at=deadline_at)
+            run[1] = np.asarray(fast.o, dtype=np.intp)
+            run[0] = (len(run[2]), path_cost(c, run[1]))
+    best = min(runs, key=lambda r: r[0])[:3]
     _, order, dropped = best
     return order, np.asarray(sorted(dropped), dtype=np.intp)
 
 
-def _nn_ls(c, start, second, timed, tc, dur, rel, dl, t0, urgency_s, local_search, deadline_at):
+def _nn_ls(c, start, second, timed, tc, dur, rel, dl, t0, urgency_s, local_search, deadline_at,
+           neighbours=10):
     """Nearest neighbour from ``start`` (optionally forced through ``second``), then local search."""
     n = c.shape[0]
     order = [start]
@@ -461,16 +635,28 @@ def _nn_ls(c, start, second, timed, tc, dur, rel, dl, t0, urgency_s, local_searc
 
     # --- local search
     if local_search != "none" and order.size > 2:
+        m = order.size
         scale = float(np.abs(c[order[:-1], order[1:]]).sum()) or 1.0
-        path = _Path(order, c, tc, dur, rel, dl, t0, eps=1e-12 * scale)
-        use2, use_or = "2opt" in local_search, "oropt" in local_search
-        while _time.perf_counter() < deadline_at:
-            improved = False
-            if use2:
-                improved |= path.two_opt_pass(deadline_at)
-            if use_or:
-                improved |= path.or_opt_pass(deadline_at)
-            if not improved:
-                break
-        order = path.o
-    return order, dropped
+        eps = 1e-12 * scale
+        # k nearest pointings of each (symmetrised cost), among those on the path
+        sub = c[np.ix_(order, order)]
+        d = sub + sub.T
+        np.fill_diagonal(d, np.inf)
+        k = int(min(max(1, neighbours), m - 1))
+        near_local = np.argpartition(d, k - 1, axis=1)[:, :k] if k < m - 1 else np.argsort(d, axis=1)[:, :k]
+        near_local = np.take_along_axis(near_local, np.argsort(
+            np.take_along_axis(d, near_local, 1), axis=1), 1)
+        near = [[] for _ in range(c.shape[0])]
+        for a, row in zip(order.tolist(), order[near_local].tolist()):
+            near[a] = row
+        feasible = None
+        if timed and dl is not None and np.isfinite(dl[order]).any():
+            def feasible(o):
+                oo = np.asarray(o, dtype=np.intp)
+                return bool(np.all(timeline(oo, tc, dur, rel, t0) <= dl[oo] + 1e-9))
+        fast = _Fast(order, c, near, feasible, eps, use2="2opt" in local_search,
+                     use_or="oropt" in local_search)
+        fast.value = fast.cost()
+        fast.descend(fast.o, deadline_at)
+        return np.asarray(fast.o, dtype=np.intp), dropped, fast
+    return order, dropped, None

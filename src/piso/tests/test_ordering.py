@@ -158,3 +158,48 @@ def test_bad_start_and_options():
     with pytest.raises(ValueError):
         nnls_order(c, deadline=[1e9] * 4)  # no durations
     assert nnls_order(np.zeros((0, 0)))[0].size == 0
+
+
+@settings(max_examples=15, deadline=None, derandomize=True)
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(4, 40), timed=st.booleans())
+def test_kicks_never_worse_and_reproducible(seed, n, timed):
+    """The iterated local search keeps only improvements, keeps deadlines, and repeats itself."""
+    if timed:
+        c, tc, dur, dl, rel = _timed_problem(seed, n)
+        kw = dict(deadline=dl, duration=dur, time_cost=tc, release=rel)
+    else:
+        c, kw = sky_cost(seed, n), {}
+    plain, d0 = nnls_order(c, kicks=0, max_seconds=30, **kw)
+    ils, d1 = nnls_order(c, max_seconds=30, **kw)
+    again, _ = nnls_order(c, max_seconds=30, **kw)
+    assert len(d1) <= len(d0)
+    if len(d1) == len(d0):
+        assert path_cost(c, ils) <= path_cost(c, plain) + 1e-9 * (1 + path_cost(c, plain))
+    np.testing.assert_array_equal(ils, again)
+    if timed:
+        assert np.all(loop_finish(ils, tc, dur, rel) <= dl[ils] + 1e-6)
+
+
+def test_kicks_help_on_many_points():
+    c = sky_cost(11, 150, size=30.0)
+    plain, _ = nnls_order(c, 0, kicks=0)
+    ils, _ = nnls_order(c, 0, max_seconds=2.0)
+    assert path_cost(c, ils) < 0.99 * path_cost(c, plain)
+
+
+def test_within_three_percent_of_lkh():
+    elkai = pytest.importorskip("elkai")
+    n = 200
+    c = sky_cost(5, n, size=30.0)
+    # LKH-3 open path from 0: a dummy node joined to 0 at no cost, far from the others
+    scale = 1e5 / c.max()
+    m = np.zeros((n + 1, n + 1), dtype=np.int64)
+    m[:n, :n] = np.rint(c * scale)
+    m[n, :n] = m[:n, n] = int(c.max() * scale * n)
+    m[n, 0] = m[0, n] = 0
+    tour = elkai.DistanceMatrix(m.tolist()).solve_tsp(runs=5)[:-1]
+    k = tour.index(n)
+    path = tour[k + 1:] + tour[:k]
+    path = path if path[0] == 0 else path[::-1]
+    order, _ = nnls_order(c, 0, max_seconds=2.0)  # ~1.01 in 1 s unloaded; slack for a busy machine
+    assert path_cost(c, order) <= 1.03 * path_cost(c, path)
