@@ -182,9 +182,8 @@ def schedule_table(plan):
     })
     if s.get("start_utc"):
         table.meta["start_utc"] = s["start_utc"]
-    cycle = ((s.get("calibrators") or {}).get("settings") or {}).get("cycle_s")
-    if cycle and "phase" in list(table["kind"]):
-        table.meta["cadence_s"] = float(cycle)  # astrokat revisits its gain calibrator at this cadence
+    # The phase-calibrator visits are in the table already, scan by scan: no astrokat `cadence`
+    # (a cadence would make astrokat add visits of its own; set meta["cadence_s"] to get that form).
     freq = s.get("settings", {}).get("frequency_ghz")
     if freq:
         table.meta["frequency_mhz"] = float(freq) * 1000.0
