@@ -204,14 +204,19 @@ def plan_piso(problem, search: BeamSearch, budget_s):
     return chosen
 
 
-def plan_ranked(problem, search: BeamSearch, budget_s):
+def plan_ranked(problem, search: BeamSearch, budget_s, *, exposure="slowest"):
     """Galaxy-ranked baseline: beams centred on galaxies in decreasing probability.
 
     Each beam claims the not-yet-claimed galaxies inside the cut radius that it
-    reaches within the cap, and takes the time of the slowest of them. A beam
-    that does not fit in the time left claims only what the time left reaches,
-    provided its own galaxy is among them; otherwise it is skipped.
+    reaches within its time. With ``exposure="slowest"`` (the issue's definition,
+    method ``ranked``) the time is that of the slowest galaxy reachable within
+    the cap; a beam that does not fit in the time left claims only what the time
+    left reaches, provided its own galaxy is among them, else it is skipped.
+    With ``exposure="central"`` each beam gets its central galaxy's on-axis time
+    (the paper's "integration time not optimised" read literally).
     """
+    if exposure not in ("slowest", "central"):
+        raise ValueError(f"exposure must be 'slowest' or 'central', got {exposure!r}")
     n = len(problem)
     if n == 0:
         return []
@@ -228,9 +233,12 @@ def plan_ranked(problem, search: BeamSearch, budget_s):
             break
         if not alive[g]:
             continue
+        own = max(search.tmin, float(whole_seconds(tau[g])))
         cap = min(search.cap, remaining)
-        if max(search.tmin, whole_seconds(tau[g])) > cap:
+        if own > cap:
             continue
+        if exposure == "central":
+            cap = own
         nb = np.asarray(tree.query_ball_point(vec[g], radius), dtype=np.intp)
         placed = search.members(vec[g], nb, vec, prob, tau, alive, cap)
         if g not in placed.members:

@@ -46,7 +46,6 @@ from ..slew import great_circle_deg
 from .flux import standard_flux
 from .readers import vlbi_flux
 from .select import (
-    PhaseCandidates,
     _pack,
     assign_phase_calibrators,
     find_calibrator,

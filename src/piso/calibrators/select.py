@@ -49,7 +49,7 @@ import numpy as np
 from ..errors import PisoError
 from ..slew import great_circle_deg
 from .flux import standard_flux
-from .readers import VLA_BAND_GHZ, Calibrator, _cached, vlbi_flux
+from .readers import VLA_BAND_GHZ, _cached, vlbi_flux
 
 __all__ = ["CalibratorSettings", "DEFAULTS", "VLA_BAND_COLUMNS", "PhaseCandidates", "resolve_settings",
            "phase_candidates", "flux_candidates", "find_calibrator", "assign_phase_calibrators",

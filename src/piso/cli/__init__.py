@@ -18,9 +18,9 @@ EXIT_BAD_INPUT = 2
 
 
 def _tools():
-    from . import catalog, plan, plot
+    from . import campaign, catalog, plan, plot, simulate
 
-    return {"plan": plan, "plot": plot, "catalog": catalog}
+    return {"plan": plan, "plot": plot, "catalog": catalog, "simulate": simulate, "campaign": campaign}
 
 
 def _one_line_warnings(message, category, filename, lineno, file=None, line=None):
