@@ -21,6 +21,7 @@ Choices that are not from an astrokat reference:
   ``meta['horizon_deg']`` say otherwise.
 """
 
+import math
 from pathlib import Path
 
 from ..errors import PisoError
@@ -125,7 +126,8 @@ def render_obsfile(schedule):
         "    target_list:",
     ]
     for name, ra, dec, tag, duration, cadence in loop:
-        line = f"      - name={name}, radec={ra} {dec}, tags={tag}, duration={duration:.1f}"
+        # rounded up to 0.1 s: never less time on source than planned
+        line = f"      - name={name}, radec={ra} {dec}, tags={tag}, duration={math.ceil(duration * 10 - 1e-6) / 10:.1f}"
         if cadence is not None:
             line += f", cadence={float(cadence):.1f}"
         lines.append(line)

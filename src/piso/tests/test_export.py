@@ -187,7 +187,7 @@ def test_astrokat_target_lines_and_catalogue_round_trip(rows):
         assert_sexagesimal(ra_text, dec_text, 3, 2)
         assert max(coord_error_arcsec(ra_text, dec_text, ra, dec)) <= TOL_ARCSEC
         assert fields["tags"] == tags[kind]
-        assert float(fields["duration"]) == pytest.approx(t, abs=0.05)
+        assert t - 1e-9 <= float(fields["duration"]) < t + 0.1 + 1e-9  # rounded up to 0.1 s
     catalogue = [ln for ln in meerkat.render_catalogue(sched).splitlines() if not ln.startswith("#")]
     assert len(catalogue) == len(sched)  # all rows are distinct sources here
     n_targets = 0
