@@ -6,7 +6,7 @@ PISO and galaxy-ranked plans of a comparison share every input.
 """
 
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 
@@ -16,7 +16,7 @@ import numpy as np
 from . import __version__
 from .errors import PisoError
 from .exposure import ExposureModel
-from .placement import CLAIMS, OBJECTIVES, BeamSearch
+from .placement import BeamSearch
 from .plan import Plan, Pointing
 from .planner import METHODS, Problem, plan_piso, plan_ranked
 
@@ -372,11 +372,3 @@ def make_plans(request: PlanRequest, methods=("piso",)):
     """Plans for each method from one request, sharing the prepared inputs."""
     inputs = prepare(request)
     return {m: run(inputs, m) for m in methods}
-
-
-def request_dict(request):
-    """A request as plain values (for logs)."""
-    return {k: str(v) for k, v in asdict(request).items()}
-
-
-_ = (CLAIMS, OBJECTIVES)
