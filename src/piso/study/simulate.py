@@ -122,6 +122,16 @@ def read_truth(folder):
     return rows
 
 
+def same_settings(old, new):
+    """Whether a folder's recorded settings are ``new`` (a setting added since counts as its default)."""
+    old = dict(old)
+    defaults = SimulationSettings.__dataclass_fields__
+    for key, value in new.items():
+        if key not in old and key in defaults and defaults[key].default == value:
+            old[key] = value
+    return old == new
+
+
 def prepare_simulation(outdir, settings: SimulationSettings, log=print):
     """Steps 1-4 (each skipped if done); returns the truth rows."""
     out = Path(outdir)
@@ -131,8 +141,7 @@ def prepare_simulation(outdir, settings: SimulationSettings, log=print):
     meta = out / "simulation.json"
     doc = settings.to_dict()
     if meta.exists():
-        old = json.loads(meta.read_text())
-        if old != doc:
+        if not same_settings(json.loads(meta.read_text()), doc):
             raise PisoError(f"{out} holds a simulation with other settings ({meta}); "
                             "use another folder or the same options")
     else:

@@ -226,3 +226,14 @@ def test_campaign_tables_and_figures_on_shared_maps(simulated, tmp_path):
     assert len(c["slew_deg"]) == doc["row"]["piso_n_pointings"]
     assert c["probability"][-1] == pytest.approx(doc["row"]["piso_probability"])
     assert c["slew_deg"][-1] == pytest.approx(doc["row"]["piso_slew_deg"])
+
+
+def test_resume_accepts_a_folder_made_before_a_setting_existed():
+    """A simulation folder recorded without a later setting resumes when that setting is at its default."""
+    from piso.study.simulate import SimulationSettings, same_settings
+
+    doc = SimulationSettings().to_dict()
+    old = {k: v for k, v in doc.items() if k != "host_weight"}
+    assert same_settings(old, doc)
+    assert not same_settings(old, dict(doc, host_weight="uniform"))
+    assert not same_settings(dict(doc, psd="other"), doc)
