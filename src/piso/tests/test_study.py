@@ -237,3 +237,24 @@ def test_resume_accepts_a_folder_made_before_a_setting_existed():
     assert same_settings(old, doc)
     assert not same_settings(old, dict(doc, host_weight="uniform"))
     assert not same_settings(dict(doc, psd="other"), doc)
+
+
+def test_bundled_piso_simulate_maps_hold_their_sources():
+    """The maps made by piso simulate kept as test data are 3D and consistent with their truth."""
+    import csv
+    from pathlib import Path
+
+    from piso.localization import Localization
+
+    folder = Path(__file__).parent / "data" / "simulated"
+    rows = list(csv.DictReader(open(folder / "truth.csv")))
+    assert len(rows) == 3
+    for row in rows:
+        loc = Localization.read(folder / row["file"])
+        assert loc.is_3d
+        ra, dec, d = float(row["ra_deg"]), float(row["dec_deg"]), float(row["distance_mpc"])
+        assert 0 < d <= 225
+        # the true position has non-zero density and the posterior distance is in the right range
+        assert loc.volume_density([ra], [dec], [d])[0] > 0
+        mean, std = loc.distance_summary()
+        assert abs(mean.value - d) < 5 * std.value
