@@ -331,13 +331,11 @@ def observe(inputs: Inputs, method, settings, *, iterations=4) -> Plan:
     """
     from astropy.time import TimeDelta
 
-    from .schedule import schedule_plan
+    from .schedule import observable_mask, schedule_plan
 
     block = float(u.Quantity(inputs.request.time_budget).to_value(u.s))
     pr, cat = inputs.problem, inputs.catalog
     ra, dec = cat.ra_deg[pr.index], cat.dec_deg[pr.index]
-    from .schedule import observable_mask
-
     ok = observable_mask(inputs.telescope, ra, dec, settings.start, settings.start + TimeDelta(block, format="sec"),
                          min_duration=inputs.exposure.minimum_s)
     sub = Problem(index=pr.index[ok], vec=pr.vec[ok], prob=pr.prob[ok], distance_mpc=pr.distance_mpc[ok])

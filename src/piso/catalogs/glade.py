@@ -177,32 +177,14 @@ def from_glade_columns(columns, *, source, drop_invalid=False, missing_distance=
     kind = as_str(col["Object type flag"])
     num = {name: as_float(col[name], name=name, source=source) for name in _NUMERIC}
 
-    galaxy = kind == "G"
-    n_quasar = int((kind == "Q").sum())
-    n_other = int((~galaxy).sum()) - n_quasar
+    catalog, galaxy, n_quasar, n_other = galaxies_from_columns(
+        ids, kind, num["RA"], num["DEC"], num["d_L"], num["B"], num["K"], num["M*"], num["z_cmb"],
+        num["dist flag"], num["M* flag"], num["Merger rate"], source)
     if n_quasar or n_other:
         log.info(
             "%s: dropped %d quasar(s) (object type Q)%s",
             source, n_quasar, f" and {n_other} row(s) of unknown object type" if n_other else "",
         )
-    catalog = GalaxyCatalog(
-        id=ids,
-        ra_deg=num["RA"],
-        dec_deg=num["DEC"],
-        distance_mpc=num["d_L"],
-        mag_b=num["B"],
-        mag_k=num["K"],
-        mass_msun=num["M*"] * MASS_UNIT_MSUN,
-        sfr_msun_yr=np.full(len(ids), np.nan),
-        source=str(source),
-        name="GLADE+",
-        extra={
-            "z_cmb": num["z_cmb"],
-            "dist_flag": _flag(num["dist flag"]),
-            "mass_flag": _flag(num["M* flag"]),
-            "merger_rate_log10_gyr": num["Merger rate"],
-        },
-    ).select(galaxy)
     return validate(
         catalog,
         np.flatnonzero(galaxy),
@@ -211,6 +193,25 @@ def from_glade_columns(columns, *, source, drop_invalid=False, missing_distance=
         drop_invalid=drop_invalid,
         missing_distance=missing_distance,
     )
+
+
+def galaxies_from_columns(ids, kind, ra, dec, d_l, mag_b, mag_k, mass_1e10, z_cmb, dist_flag, mass_flag,
+                          merger_rate, source, extra=None):
+    """GLADE+ columns (in GLADE+ units) -> the galaxies (object type G) as a :class:`GalaxyCatalog`.
+
+    Shared by the text reader and the catalog store. Returns the catalog, the
+    mask of galaxy rows, and the numbers of quasars and of rows of other types.
+    """
+    galaxy = kind == "G"
+    n_quasar = int((kind == "Q").sum())
+    catalog = GalaxyCatalog(
+        id=ids, ra_deg=ra, dec_deg=dec, distance_mpc=d_l, mag_b=mag_b, mag_k=mag_k,
+        mass_msun=mass_1e10 * MASS_UNIT_MSUN, sfr_msun_yr=np.full(len(kind), np.nan),
+        source=str(source), name="GLADE+",
+        extra={"z_cmb": z_cmb, "dist_flag": _flag(dist_flag), "mass_flag": _flag(mass_flag),
+               "merger_rate_log10_gyr": merger_rate, **(extra or {})},
+    ).select(galaxy)
+    return catalog, galaxy, n_quasar, int((~galaxy).sum()) - n_quasar
 
 
 def read_glade_plus(path, *, drop_invalid=False, missing_distance="drop"):

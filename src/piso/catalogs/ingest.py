@@ -41,8 +41,7 @@ import pyarrow.parquet as pq
 from ..errors import PisoError
 from . import _layout as L
 from ._checks import as_str, validate
-from .glade import GLADE_PLUS_COLUMNS, MASS_UNIT_MSUN, _flag, _is_gzip
-from .model import GalaxyCatalog
+from .glade import GLADE_PLUS_COLUMNS, _is_gzip, galaxies_from_columns
 
 __all__ = ["StoreInfo", "ingest"]
 
@@ -247,30 +246,11 @@ def _glade_catalog(columns, lines, source):
     Returns the catalog (with extras ``distance_err``, ``mag_w1``, ``_row``), the
     counts of dropped rows and the validation messages.
     """
-    kind = as_str(columns["type"])
-    galaxy = kind == "G"
-    n_quasar = int((kind == "Q").sum())
-    catalog = GalaxyCatalog(
-        id=as_str(columns["id"]),
-        ra_deg=columns["ra"],
-        dec_deg=columns["dec"],
-        distance_mpc=columns["distance"],
-        mag_b=columns["mag_b"],
-        mag_k=columns["mag_k"],
-        mass_msun=columns["mass"] * MASS_UNIT_MSUN,
-        sfr_msun_yr=np.full(len(kind), np.nan),
-        source=str(source),
-        name="GLADE+",
-        extra={
-            "z_cmb": columns["z_cmb"],
-            "dist_flag": _flag(columns["dist_flag"]),
-            "mass_flag": _flag(columns["mass_flag"]),
-            "merger_rate_log10_gyr": columns["merger_rate_log10_gyr"],
-            "distance_err": columns["distance_err"],
-            "mag_w1": columns["mag_w1"],
-            L.ROW_COLUMN: lines,
-        },
-    ).select(galaxy)
+    c = columns
+    catalog, galaxy, n_quasar, n_other = galaxies_from_columns(
+        as_str(c["id"]), as_str(c["type"]), c["ra"], c["dec"], c["distance"], c["mag_b"], c["mag_k"],
+        c["mass"], c["z_cmb"], c["dist_flag"], c["mass_flag"], c["merger_rate_log10_gyr"], source,
+        extra={"distance_err": c["distance_err"], "mag_w1": c["mag_w1"], L.ROW_COLUMN: lines})
     with _captured(log) as notes:
         valid = validate(
             catalog, lines[galaxy] - 1, columns={"ra": "RA", "dec": "DEC", "distance": "d_L"},
@@ -279,7 +259,7 @@ def _glade_catalog(columns, lines, source):
     missing = np.isnan(valid.distance_mpc)
     counts = {
         "quasars": n_quasar,
-        "other_type": int((~galaxy).sum()) - n_quasar,
+        "other_type": n_other,
         "invalid": len(catalog) - len(valid),
         "no_distance": int(missing.sum()),
     }
