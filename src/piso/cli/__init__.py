@@ -1,11 +1,14 @@
 """The ``piso`` command: one sub-command per tool (``piso plan``, ``piso plot``, ...).
 
-Bad input ends with a one-line ``piso: error: ...`` on stderr and exit status 2,
-never a traceback; warnings are one line each.
+Any failure ends with a one-line ``piso: error: ...`` on stderr and exit status 2,
+never a traceback (``--debug`` or ``PISO_DEBUG=1`` shows it); warnings are one line
+each, repeated ones are folded. A closed output pipe (``piso ... | head``) ends quietly.
 """
 
 import argparse
 import logging
+import os
+import re
 import sys
 import warnings
 
@@ -14,7 +17,9 @@ from ..errors import PisoError
 __all__ = ["main"]
 
 EXIT_BAD_INPUT = 2
-"""Exit status for bad input (a file, column or value)."""
+"""Exit status for bad input (a file, column or value) and for any other failure."""
+
+_NEGATIVE = re.compile(r"^-(?:\d|\.\d|inf\b|nan\b)", re.IGNORECASE)
 
 
 def _tools():
@@ -23,25 +28,70 @@ def _tools():
     return {"plan": plan, "plot": plot, "catalog": catalog, "simulate": simulate, "campaign": campaign}
 
 
-def _one_line_warnings(message, category, filename, lineno, file=None, line=None):
-    text = " ".join(str(message).split())
-    print(f"piso: warning: {text}", file=sys.stderr)
+class _Warnings:
+    """One line per warning; a warning repeated (same kind, numbers aside) is shown once."""
+
+    def __init__(self):
+        self.seen = {}
+
+    def __call__(self, message, category, filename, lineno, file=None, line=None):
+        text = " ".join(str(message).split())
+        key = (category.__name__, re.sub(r"[-+]?\d[\d.:eE+-]*", "#", text))
+        if category.__name__ == "ErfaWarning":  # 'dubious year' from every ERFA call: fold them all
+            key = ("ErfaWarning",)
+            text = (f"{text} (a time outside the leap-second and Earth-orientation tables: "
+                    "results there are approximate; further ERFA warnings not shown)")
+        self.seen[key] = self.seen.get(key, 0) + 1
+        if self.seen[key] == 1:
+            print(f"piso: warning: {text}", file=sys.stderr)
+
+
+def _message(exc):
+    return " ".join(str(exc).split())
 
 
 class _Parser(argparse.ArgumentParser):
-    """Argument errors on one line (``piso plan: error: ...``), exit status 2."""
+    """Argument errors on one line (``piso: error: ...``), exit status 2; negative values are values."""
 
     def error(self, message):
-        self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+        # argparse says "argument --time: --time: ..." when our type names the option itself
+        message = re.sub(r"argument ([^:\s]+): (-[\w-]+): ",
+                         lambda m: f"{m[2]}: " if m[2] in m[1].split("/") else m[0], message)
+        self.exit(EXIT_BAD_INPUT, f"piso: error: {message} (see {self.prog} --help)\n")
+
+    def _parse_optional(self, arg_string):
+        if _NEGATIVE.match(arg_string):  # "-1h", "-5min", "-3GHz": a value, never an option
+            return None
+        return super()._parse_optional(arg_string)
+
+
+def _debug(argv):
+    if os.environ.get("PISO_DEBUG", "").strip() not in ("", "0"):
+        return True, argv
+    if "--debug" in argv:
+        return True, [a for a in argv if a != "--debug"]
+    return False, argv
+
+
+def _quiet_pipe():
+    """After a closed pipe (``| head``): point stdout at /dev/null so the exit flush stays quiet."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError, AttributeError):
+        pass
 
 
 def main(argv=None):
     """Run the ``piso`` command line; returns the exit status."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    debug, argv = _debug(argv)
     tools = _tools()
     parser = _Parser(
         prog="piso",
         description="Plan galaxy-targeted radio searches for gravitational-wave counterparts "
-                    "(PISO: Pointing, Integration-time and Slew Optimisation; Rana & Mooley 2019).")
+                    "(PISO: Pointing, Integration-time and Slew Optimisation; Rana & Mooley 2019).",
+        epilog="--debug (or PISO_DEBUG=1) before or after the tool shows the traceback of a failure.")
     from .. import __version__
 
     parser.add_argument("--version", action="version", version=f"piso {__version__}")
@@ -49,23 +99,64 @@ def main(argv=None):
     sub.required = True
     for name, module in tools.items():
         module.add_parser(sub)
-    args = parser.parse_args(argv)
-    warnings.showwarning = _one_line_warnings
+    warnings.showwarning = _Warnings()
     logging.basicConfig(level=logging.INFO, format="piso: note: %(message)s", stream=sys.stderr,
                         force=True)
     logging.getLogger("astropy").setLevel(logging.ERROR)
     try:
+        args = parser.parse_args(argv)
+        if not debug:
+            _quiet_libraries()
+        from ._options import check_args
+
+        check_args(args)
         return args.run(args) or 0
-    except PisoError as exc:
-        print(f"piso: error: {' '.join(str(exc).split())}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+    except SystemExit:
+        raise
+    except BrokenPipeError:
+        _quiet_pipe()
+        return 0 if not debug else 141
     except KeyboardInterrupt:
         print("piso: interrupted", file=sys.stderr)
         return 130
-    except (OSError, MemoryError) as exc:
-        print(f"piso: error: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+    except BaseException as exc:
+        if debug:
+            raise
+        print(f"piso: error: {_describe(exc)}", file=sys.stderr)
+        return getattr(exc, "exit_code", EXIT_BAD_INPUT) if isinstance(exc, PisoError) else EXIT_BAD_INPUT
+
+
+def _describe(exc):
+    """The one line for a failure: a PisoError's message; for anything else, what and where to look."""
+    if isinstance(exc, PisoError):
+        return _message(exc)
+    if isinstance(exc, OSError) and getattr(exc, "filename", None):
+        why = exc.strerror or _message(exc)
+        return f"{exc.filename}: {why}"
+    if isinstance(exc, (OSError, MemoryError)):
+        return _message(exc) or type(exc).__name__
+    kind = f"{type(exc).__module__}.{type(exc).__qualname__}".removeprefix("builtins.")
+    if kind.startswith("erfa."):
+        return (f"a time is outside the range the astronomy library (ERFA) supports: {_message(exc)}; "
+                "check --start and --time")
+    text = _message(exc)
+    return (f"unexpected {kind}{': ' + text if text else ''} "
+            "(a bug or an unusual input; rerun with --debug for the traceback)")
+
+
+def _quiet_libraries():
+    """Library chatter that would follow our one-line messages (Dask's worker tracebacks)."""
+    for name in ("distributed", "distributed.worker", "distributed.scheduler", "distributed.nanny",
+                 "distributed.core", "distributed.client", "distributed.utils_perf",
+                 "distributed.comm", "tornado"):
+        logging.getLogger(name).setLevel(logging.CRITICAL)
 
 
 def entry_point():
-    sys.exit(main())
+    try:
+        status = main()
+        sys.stdout.flush()
+    except BrokenPipeError:
+        _quiet_pipe()
+        status = 0
+    sys.exit(status)
