@@ -596,6 +596,15 @@ def _read_healpix_table(path):
         raise _read_error(path, "no such file")
     if not p.is_file():
         raise _read_error(path, "not a file")
+    from .fileio import check_fits  # truncation is told apart before the reader sees the file
+
+    try:
+        layout = check_fits(p)
+    except OSError as exc:
+        raise _read_error(path, f"cannot read ({_one_line(exc)})") from None
+    if layout["hdus"] and not layout["tables"]:
+        raise _read_error(path, "truncated or corrupt FITS file, or not a sky map (no table after the "
+                                "primary header)")
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")

@@ -36,7 +36,11 @@ GLADE_URL = "https://glade.elte.hu"
 
 def _open_partition(path):
     """Open one partition file (the only place a query opens data files)."""
-    return pq.ParquetFile(path)
+    try:
+        return pq.ParquetFile(path)
+    except (OSError, pa.ArrowException) as exc:  # ArrowInvalid for a truncated file
+        raise PisoError(f"{path}: truncated or corrupt store partition ({' '.join(str(exc).split())}); "
+                        "ingest the catalog again (piso catalog ingest ... --force)") from None
 
 
 def _resolve(path_or_name):

@@ -6,7 +6,7 @@ import sys
 import astropy.units as u
 
 from ..errors import PisoError
-from ..fileio import write_files
+from ..fileio import check_targets, write_files
 from ._options import Formatter, quantity
 
 DESCRIPTION = """\
@@ -149,11 +149,8 @@ def run(args):
     methods = ["piso", "ranked"] if args.method == "both" else [args.method]
     outputs = _outputs(args.output, methods)
     exports = _exports(args.export, methods, args.no_schedule)
-    for path in list(outputs.values()) + [p for _, p in exports]:  # refuse before the work, not after
-        if path.exists() and not args.force:
-            raise PisoError(f"{path} exists; use --force to overwrite")
-        if not path.parent.is_dir():
-            raise PisoError(f"folder {path.parent} does not exist (for {path})")
+    # refuse before the work, not after (leftovers of a killed earlier run are cleaned first)
+    check_targets(list(outputs.values()) + [p for _, p in exports], force=args.force)
     inputs = prepare(request_from_args(args))
     out = sys.stdout
     if args.no_schedule:
