@@ -130,7 +130,7 @@ def validate(catalog, rows, *, columns, has_distance, drop_invalid, missing_dist
             f"first at {_describe(catalog, rows, first)}: {value(first)}"
         )
         if not drop_invalid:
-            raise PisoError(message + "; fix the file or pass drop_invalid=True (--drop-invalid) to drop them")
+            raise PisoError(message + "; fix or remove those rows")
         log.warning("%s; dropped", message)
         keep &= ~bad
     if has_distance:
@@ -138,11 +138,58 @@ def validate(catalog, rows, *, columns, has_distance, drop_invalid, missing_dist
         count = int(missing.sum())
         if count and missing_distance == "drop":
             log.warning(
-                "%s: dropped %d of %d galaxies with no distance (column %r); "
-                "pass missing_distance='keep' to keep them with NaN distance",
+                "%s: dropped %d of %d galaxies with no distance (column %r): "
+                "a plan weights galaxies by their distance",
                 source, count, len(catalog), columns.get("distance") or columns.get("redshift"),
             )
             keep &= ~missing
     else:
         log.info("%s: no distance or redshift column; distances are unknown (NaN)", source)
+    keep &= ~_duplicates(catalog, rows, keep, drop=drop_invalid)
     return catalog if keep.all() else catalog.select(keep)
+
+
+def _duplicates(catalog, rows, keep, *, drop):
+    """Rows that repeat an earlier galaxy: the same id, or the same position and distance.
+
+    A row identical to an earlier one (id, position, distance) is dropped with a
+    warning giving the count; an id given to two different galaxies is an error
+    (a galaxy could be claimed twice under one id) unless ``drop`` (later ones dropped).
+    """
+    n = len(catalog)
+    dup = np.zeros(n, bool)
+    if n < 2:
+        return dup
+    idx = np.flatnonzero(keep)
+    ids = np.asarray(catalog.id)[idx]
+    _, first, inverse = np.unique(ids, return_index=True, return_inverse=True)
+    repeat_id = first[inverse] != np.arange(idx.size)
+    ra, dec, dist = (np.asarray(a, float)[idx] for a in (catalog.ra_deg, catalog.dec_deg, catalog.distance_mpc))
+    order = np.lexsort((dist, dec, ra))
+    same = np.zeros(idx.size, bool)
+    if idx.size > 1:
+        eq = ((ra[order][1:] == ra[order][:-1]) & (dec[order][1:] == dec[order][:-1])
+              & ((dist[order][1:] == dist[order][:-1]) | (np.isnan(dist[order][1:]) & np.isnan(dist[order][:-1]))))
+        # mark every member of a run of equal rows but the first in file order
+        group = np.concatenate([[0], np.cumsum(~eq)])
+        first_in_group = np.full(group[-1] + 1, idx.size)
+        np.minimum.at(first_in_group, group, order)
+        same[order] = order != first_in_group[group]
+    # the same id on a different galaxy: its first row is not at the same place
+    first_row = first[inverse]
+    conflict = repeat_id & ~((ra == ra[first_row]) & (dec == dec[first_row])
+                             & ((dist == dist[first_row]) | (np.isnan(dist) & np.isnan(dist[first_row]))))
+    source = catalog.source
+    if conflict.any() and not drop:
+        k = int(np.flatnonzero(conflict)[0])
+        j = int(first_row[k])
+        raise PisoError(f"{source}: {int(conflict.sum())} row(s) reuse the id of a different galaxy; first: "
+                        f"id {str(ids[k])!r} at row {rows[idx[j]] + 1} and row {rows[idx[k]] + 1}; "
+                        "give every galaxy its own id")
+    drop_rows = repeat_id | same
+    if drop_rows.any():
+        log.warning("%s: %d duplicated galaxy row(s) dropped (same id, or same position and distance as "
+                    "an earlier row; first at row %d)", source, int(drop_rows.sum()),
+                    rows[idx[int(np.flatnonzero(drop_rows)[0])]] + 1)
+    dup[idx[drop_rows]] = True
+    return dup

@@ -247,6 +247,8 @@ def read_glade_plus(path, *, drop_invalid=False, missing_distance="drop"):
     line-by-line reader that reports the offending line.
     """
     path = Path(path)
+    if path.is_dir():
+        raise PisoError(f"{path}: is a folder, not a catalog file (nor a piso catalog store)")
     if not path.is_file():
         raise PisoError(f"{path}: no such catalog file")
     columns = _read_arrow(path)

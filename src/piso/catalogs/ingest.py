@@ -27,6 +27,7 @@ import os
 import shutil
 import sys
 import time
+import zlib
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
@@ -341,9 +342,14 @@ def _load(work):
     if not path.is_file():
         return None
     try:
-        return json.loads(path.read_text())
-    except (OSError, ValueError) as exc:
-        raise PisoError(f"{path}: unreadable ingest journal ({exc}); use --force to start over") from None
+        journal = json.loads(path.read_text())
+        if not isinstance(journal, dict) or not isinstance(journal.get("chunks"), list):
+            raise ValueError("not an ingest journal")
+        return journal
+    except (OSError, ValueError) as exc:  # ours, and only a record of work: start over
+        log.warning("%s: unreadable ingest journal (%s); starting the ingest over", path,
+                    " ".join(str(exc).split()))
+        return {"corrupt": True}
 
 
 def _clear(out):
@@ -431,7 +437,11 @@ def _scan_glade(run, chunk_rows):
                         unit_scale=True, desc="piso: ingest (read)")
         carry = b""
         while True:
-            data = stream.read(block)
+            try:
+                data = stream.read(block)
+            except (EOFError, OSError, zlib.error) as exc:
+                raise PisoError(f"{source}: truncated or corrupt gzip file near byte {raw.tell()} "
+                                f"({' '.join(str(exc).split())})") from None
             buf = carry + data
             if data:
                 cut = buf.rfind(b"\n") + 1
@@ -747,26 +757,74 @@ def ingest(
     """
     from .table import detect_format
 
+    from ..fileio import lock
+
     source = Path(source).expanduser()
     out = Path(out).expanduser()
+    if source.is_dir():
+        raise PisoError(f"{source}: is a folder, not a catalog file")
     if not source.is_file():
         raise PisoError(f"{source}: no such catalog file")
     if order is not None and not 0 <= int(order) <= MAX_ORDER:
         raise PisoError(f"--order must be between 0 and {MAX_ORDER}, not {order}")
-    if int(max_rows) < 1 or int(chunk_rows) < 1:
-        raise PisoError("max_rows and chunk_rows must be positive")
+    if int(max_rows) < 1:
+        raise PisoError(f"--max-rows must be at least 1, got {max_rows}")
+    if int(chunk_rows) < 1:
+        raise PisoError(f"--chunk-rows must be at least 1, got {chunk_rows}")
+    if out.exists() and not out.is_dir():
+        raise PisoError(f"--out {out}: exists and is not a folder")
+    if out.exists() and not _ours(out):
+        raise PisoError(f"{out} exists and is not a piso catalog store; give a new or empty folder")
     order = None if order is None else int(order)
     kind = "glade+" if detect_format(source, format) == "glade+" else "table"
     identity = _identity(source, kind, order, int(max_rows), int(chunk_rows), columns, format)
+    created = not out.exists()
+    out.mkdir(parents=True, exist_ok=True)
+    with lock(out / LOCK, "catalog ingest"):
+        try:
+            return _ingest_locked(source, out, order, max_rows, chunk_rows, columns, format, progress,
+                                  resume, force, kind, identity)
+        except BaseException:
+            journal = _load(out / L.WORK) if (out / L.WORK / L.JOURNAL).is_file() else None
+            if journal is None or not journal.get("chunks"):  # nothing worth keeping: leave no state
+                _clear(out)
+                if created:
+                    shutil.rmtree(out, ignore_errors=True)
+            raise
 
+
+LOCK = ".lock"
+"""Lock file of a store being written (``flock``: never stale)."""
+
+
+def _ours(out):
+    """Whether folder ``out`` is empty (but for a lock) or a piso store, finished or not."""
+    names = {p.name for p in out.iterdir()} - {LOCK}
+    return not names or (out / L.WORK).is_dir() or (out / L.COMPLETE).exists() or (out / L.MANIFEST).exists()
+
+
+def _clean_leftovers(out):
+    """Temporary files of a killed run (the caller holds the store's lock: none is live)."""
+    for path in out.rglob("*"):
+        name = path.name
+        if path.is_file() and (name.endswith((".tmp", ".piso-tmp")) or ".tmp." in name):
+            path.unlink(missing_ok=True)
+
+
+def _ingest_locked(source, out, order, max_rows, chunk_rows, columns, format, progress, resume, force,
+                   kind, identity):
+    _clean_leftovers(out)
     work = out / L.WORK
     journal = _load(work)
+    if journal is not None and (journal.get("corrupt") or not journal.get("chunks")):
+        _clear(out)  # a corrupt journal, or one from a run that failed before its first chunk
+        journal = None
     if (out / L.COMPLETE).exists():
         if not force:
             raise PisoError(f"{out} is a complete catalog store; use --force to replace it")
         _clear(out)
         journal = None
-    elif journal is None and out.exists() and (not out.is_dir() or any(out.iterdir())):
+    elif journal is None and not _ours(out):
         raise PisoError(f"{out} exists and is not a piso catalog store; give a new or empty folder")
     if journal is not None and journal.get("identity") != identity:
         if resume and not force:

@@ -350,6 +350,8 @@ def read_catalog(
     """
     path = Path(path)
     source = str(path)
+    if path.is_dir():
+        raise PisoError(f"{path}: is a folder, not a catalog file (nor a piso catalog store)")
     if not path.is_file():
         raise PisoError(f"{path}: no such catalog file")
     if missing_distance not in MISSING_DISTANCE_POLICIES:

@@ -85,19 +85,24 @@ def write_outputs(outdir, table, figures=True):
     from ..study.figures import make_figures
     from ..study.tables import summary_numbers, table2, table2_markdown
 
+    import io
+
+    from ..fileio import write_files
+
     out = Path(outdir)
     written = []
     summary = summary_numbers(table)
-    (out / "summary.json").write_text(json.dumps(to_plain(summary), indent=1) + "\n")
-    written.append(out / "summary.json")
+    texts = {out / "summary.json": json.dumps(to_plain(summary), indent=1) + "\n"}
     if summary.get("n_events", 0):
         for base, suffix in (("ranked", ""), ("rankc", "_rankc")):
             if f"{base}_probability" not in table.colnames:
                 continue
             t2 = table2(table, baseline=base)
-            t2.write(out / f"table2{suffix}.ecsv", format="ascii.ecsv", overwrite=True)
-            (out / f"table2{suffix}.md").write_text(table2_markdown(t2))
-            written += [out / f"table2{suffix}.ecsv", out / f"table2{suffix}.md"]
+            buf = io.StringIO()
+            t2.write(buf, format="ascii.ecsv")
+            texts[out / f"table2{suffix}.ecsv"] = buf.getvalue()
+            texts[out / f"table2{suffix}.md"] = table2_markdown(t2)
+    written += write_files(texts, force=True)  # atomically, each file whole
     if figures and len(table):
         written += make_figures(out, table)
     return summary, [str(p) for p in written]

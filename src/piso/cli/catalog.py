@@ -54,8 +54,8 @@ def _ingest(args):
     out = args.out or default_catalog_dir() / "glade+"
     info = ingest(
         args.source, out, order=args.order,
-        max_rows=args.max_rows or ingest_module.DEFAULT_MAX_ROWS,
-        chunk_rows=args.chunk_rows or ingest_module.DEFAULT_CHUNK_ROWS,
+        max_rows=ingest_module.DEFAULT_MAX_ROWS if args.max_rows is None else args.max_rows,
+        chunk_rows=ingest_module.DEFAULT_CHUNK_ROWS if args.chunk_rows is None else args.chunk_rows,
         columns=columns, progress=not args.quiet and sys.stderr.isatty(),
         resume=not args.restart, force=args.force,
     )  # fmt: skip

@@ -171,10 +171,27 @@ def _curves(plan, order):
 
 
 def _atomic_json(path, doc):
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.{time.monotonic_ns()}.tmp")
-    tmp.write_text(json.dumps(doc, allow_nan=True) + "\n")
-    os.replace(tmp, path)
+    from ..fileio import write_files
+
+    write_files({Path(path): json.dumps(doc, allow_nan=True) + "\n"}, force=True)
+
+
+def _valid_event(path, settings=None):
+    """The event document in ``path`` if it is complete (and made with ``settings``), else None."""
+    from ..fileio import read_json
+
+    try:
+        doc = read_json(path, "campaign event file")
+    except (PisoError, OSError):
+        return None
+    if not (isinstance(doc, dict) and isinstance(doc.get("row"), dict) and "event" in doc["row"]
+            and isinstance(doc.get("curves"), dict) and isinstance(doc.get("settings"), dict)):
+        return None
+    if doc["row"]["event"] != Path(path).stem:
+        return None
+    if settings is not None and doc["settings"] != asdict(settings):
+        return None
+    return doc
 
 
 def event_path(outdir, name):
@@ -273,11 +290,27 @@ def run_event(event: Event, settings: CampaignSettings, outdir=None):
     return doc
 
 
-def _check_settings(outdir, settings):
+def _check_settings(outdir, settings, log=print):
+    from ..fileio import read_json
+
     meta = Path(outdir) / "campaign.json"
     doc = asdict(settings)
+    old = None
     if meta.exists():
-        old = json.loads(meta.read_text())
+        try:
+            old = read_json(meta, "campaign settings file")
+            if not isinstance(old, dict):
+                raise PisoError(f"{meta}: corrupt campaign settings file (not an object)")
+        except PisoError as exc:
+            # the settings are also in every event file: take them from there, or start afresh
+            others = [d["settings"] for d in map(_valid_event, sorted((Path(outdir) / "events").glob("*.json")))
+                      if d is not None]
+            old = others[0] if others else None
+            log(f"warning: {exc}; {'recovered from the event files' if old else 'written again'}")
+            if old is None or old == doc:
+                _atomic_json(meta, doc)
+                return
+    if old is not None:
         if old != doc:
             diff = sorted(k for k in set(old) | set(doc) if old.get(k) != doc.get(k))
             raise PisoError(f"{outdir} holds a campaign with other settings ({', '.join(diff)}); "
@@ -292,31 +325,59 @@ def run_campaign(folders, outdir, settings: CampaignSettings, *, scheduler=None,
 
     Returns a dict: counts, wall time, and the table (:func:`gather`).
     """
+    from ..fileio import lock
+
     t0 = time.perf_counter()
     out = Path(outdir)
+    if out.exists() and not out.is_dir():
+        raise PisoError(f"-o {out}: exists and is not a folder")
     events, listed = find_events(folders)  # bad input folders fail before anything is written
     (out / "events").mkdir(parents=True, exist_ok=True)
-    _check_settings(out, settings)
-    todo = [e for e in events if not event_path(out, e.name).exists()]
-    if limit is not None:
-        todo = todo[: int(limit)]
-    log(f"{len(events)} events with a sky map ({listed} listed); {len(events) - len(todo)} done, "
-        f"{len(todo)} to plan")
-    failed = []
-    if todo:
-        with dask_client(scheduler, workers, threads_per_worker=1, processes=processes) as client:
-            futs = [client.submit(run_event, e, settings, str(out), key=f"plan-{e.name}-{os.getpid()}",
-                                  pure=False) for e in todo]
-            names = {f.key: e.name for f, e in zip(futs, todo)}
-            for fut in progress_iter(futs, "campaign", progress):
-                if fut.status == "error":
-                    failed.append(names[fut.key])
-                    log(f"warning: event {names[fut.key]} failed: {fut.exception()}")
-                else:
-                    fut.release()
-    table = gather(out, [e.name for e in events])
+    with lock(out / ".lock", "campaign"):
+        _clean_leftovers(out)
+        _check_settings(out, settings, log=log)
+        todo, redo = [], 0
+        for e in events:
+            path = event_path(out, e.name)
+            if path.exists() and _valid_event(path, settings) is not None:
+                continue
+            if path.exists():  # corrupt or cut short: never counted as done
+                redo += 1
+                path.unlink()
+            todo.append(e)
+        if redo:
+            log(f"warning: {redo} event file(s) corrupt or incomplete; planning them again")
+        if limit is not None:
+            todo = todo[: int(limit)]
+        log(f"{len(events)} events with a sky map ({listed} listed); {len(events) - len(todo)} done, "
+            f"{len(todo)} to plan")
+        failed = []
+        if todo:
+            with dask_client(scheduler, workers, threads_per_worker=1, processes=processes) as client:
+                futs = [client.submit(run_event, e, settings, str(out), key=f"plan-{e.name}-{os.getpid()}",
+                                      pure=False) for e in todo]
+                names = {f.key: e.name for f, e in zip(futs, todo)}
+                for fut in progress_iter(futs, "campaign", progress):
+                    if fut.status == "error":
+                        failed.append(names[fut.key])
+                        log(f"warning: event {names[fut.key]} failed: {_one_line(fut.exception())}")
+                    else:
+                        fut.release()
+        table = gather(out, [e.name for e in events])
     return {"events": len(events), "listed": listed, "planned_now": len(todo) - len(failed),
             "failed": failed, "wall_s": time.perf_counter() - t0, "table": table}
+
+
+def _one_line(exc):
+    text = " ".join(str(exc).split())
+    return text if isinstance(exc, PisoError) else f"{type(exc).__name__}: {text}"
+
+
+def _clean_leftovers(out):
+    """Temporary files of a killed run (we hold the folder's lock: none is live)."""
+    for folder in (out, out / "events"):
+        for tmp in list(folder.glob(".*.tmp")) + list(folder.glob(".*.tmp.ecsv")) + list(folder.glob(".*.piso-tmp")):
+            tmp.unlink(missing_ok=True)
 
 
 def read_events(outdir, names=None):
@@ -325,7 +386,10 @@ def read_events(outdir, names=None):
     for path in sorted((Path(outdir) / "events").glob("*.json")):
         if names is not None and path.stem not in names:
             continue
-        docs.append(json.loads(path.read_text()))
+        doc = _valid_event(path)
+        if doc is None:
+            raise PisoError(f"{path}: corrupt campaign event file; run piso campaign again to redo it")
+        docs.append(doc)
     return docs
 
 
@@ -359,9 +423,12 @@ def gather(outdir, names=None):
                 break
     if docs:
         t.meta["settings"] = docs[0]["settings"]
-    path = Path(outdir) / "campaign.ecsv"
-    tmp = path.with_name(f".campaign.{os.getpid()}.tmp.ecsv")
-    t.write(tmp, format="ascii.ecsv", overwrite=True)
-    os.replace(tmp, path)
+    import io
+
+    from ..fileio import write_files
+
+    buf = io.StringIO()
+    t.write(buf, format="ascii.ecsv")
+    write_files({Path(outdir) / "campaign.ecsv": buf.getvalue()}, force=True)
     return t
 

@@ -16,6 +16,17 @@ __all__ = [
 BLUE, RED = "tab:blue", "tab:red"
 
 
+
+def _save(fig, path, dpi):
+    """Save a figure atomically (a killed run never leaves half a PNG)."""
+    import io
+
+    from ..fileio import write_files
+
+    buf = io.BytesIO()
+    fig.savefig(buf, dpi=dpi, format=str(path).rsplit(".", 1)[-1])
+    write_files({path: buf.getvalue()}, force=True)
+
 def _plt():
     import matplotlib
 
@@ -44,7 +55,7 @@ def fig_population(t, path):
     ax[2].set_xlabel("90% volume (Mpc³)")
     ax[0].set_ylabel("events")
     fig.suptitle(f"{len(t)} simulated BNS localizations (HLV design, BAYESTAR)", fontsize=10)
-    fig.savefig(path, dpi=90)
+    _save(fig, path, dpi=90)
     plt.close(fig)
     return path
 
@@ -79,7 +90,7 @@ def fig_single_event(doc, path):
     fig.suptitle(f"event {r['event']}: {r['area_deg2']:.0f} deg², {r['distance_mean_mpc']:.0f} ± "
                  f"{r['distance_std_mpc']:.0f} Mpc, {r['n_galaxies_region']} galaxies in the 90% volume",
                  fontsize=10)
-    fig.savefig(path, dpi=90)
+    _save(fig, path, dpi=90)
     plt.close(fig)
     return path
 
@@ -114,7 +125,7 @@ def fig_comparison(t, path, baseline="ranked"):
     ax[2, 0].legend(fontsize=8)
     fig.colorbar(sc, ax=ax[1, :], label=f"probability covered by {lab}", shrink=0.9)
     fig.suptitle(f"PISO vs {lab}, {len(t)} observable events (Dec > −40°), 7.5 h", fontsize=11)
-    fig.savefig(path, dpi=80)
+    _save(fig, path, dpi=80)
     plt.close(fig)
     return path
 
@@ -144,7 +155,7 @@ def fig_incompleteness(t, path, n_max=None):
     ax.legend(fontsize=8, loc="lower right")
     fig.colorbar(sc, ax=ax, label="posterior mean distance (Mpc)")
     ax.set_title(f"Catalog incompleteness, {len(t)} events (size ∝ 90% area)", fontsize=10)
-    fig.savefig(path, dpi=90)
+    _save(fig, path, dpi=90)
     plt.close(fig)
     return path
 
