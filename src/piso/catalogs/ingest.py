@@ -785,11 +785,13 @@ def ingest(
             return _ingest_locked(source, out, order, max_rows, chunk_rows, columns, format, progress,
                                   resume, force, kind, identity)
         except BaseException:
-            journal = _load(out / L.WORK) if (out / L.WORK / L.JOURNAL).is_file() else None
-            if journal is None or not journal.get("chunks"):  # nothing worth keeping: leave no state
-                _clear(out)
-                if created:
+            # a run that stored no chunk leaves nothing (so the corrected command is not blocked)
+            if created and not (out / L.COMPLETE).exists():
+                journal = _load(out / L.WORK) if (out / L.WORK / L.JOURNAL).is_file() else None
+                if journal is None or not journal.get("chunks"):
                     shutil.rmtree(out, ignore_errors=True)
+            elif (out / L.WORK / L.JOURNAL).is_file() and not _load(out / L.WORK).get("chunks"):
+                shutil.rmtree(out / L.WORK, ignore_errors=True)
             raise
 
 
@@ -815,9 +817,11 @@ def _ingest_locked(source, out, order, max_rows, chunk_rows, columns, format, pr
                    kind, identity):
     _clean_leftovers(out)
     work = out / L.WORK
+    if (out / L.COMPLETE).exists() and work.exists():
+        shutil.rmtree(work, ignore_errors=True)  # a run killed while removing its finished work
     journal = _load(work)
     if journal is not None and (journal.get("corrupt") or not journal.get("chunks")):
-        _clear(out)  # a corrupt journal, or one from a run that failed before its first chunk
+        shutil.rmtree(work, ignore_errors=True)  # corrupt, or from a run that failed before its first chunk
         journal = None
     if (out / L.COMPLETE).exists():
         if not force:

@@ -17,9 +17,10 @@ def dask_client(scheduler=None, workers=1, threads_per_worker=1, processes=True)
         from distributed import Client, LocalCluster
     except ImportError:
         raise PisoError("the campaign needs dask.distributed: pip install distributed") from None
+    # a failed task is reported by the caller in one line: no "Compute Failed ... Traceback" block
     for name in ("distributed", "distributed.worker", "distributed.scheduler", "distributed.nanny",
-                 "distributed.core", "distributed.http.proxy"):
-        logging.getLogger(name).setLevel(logging.ERROR)
+                 "distributed.core", "distributed.http.proxy", "distributed.client"):
+        logging.getLogger(name).setLevel(logging.CRITICAL)
     if scheduler:
         try:
             if str(scheduler).endswith(".json"):
@@ -35,7 +36,7 @@ def dask_client(scheduler=None, workers=1, threads_per_worker=1, processes=True)
         return
     cluster = LocalCluster(n_workers=int(workers), threads_per_worker=int(threads_per_worker),
                            processes=bool(processes), dashboard_address=":0",
-                           silence_logs=logging.ERROR)
+                           silence_logs=logging.CRITICAL)
     client = Client(cluster)
     try:
         yield client
