@@ -258,7 +258,8 @@ def _redo(path, log, why="corrupt or cut short"):
 
 def _clean_leftovers(out):
     """Temporary files and folders of a killed run (the caller holds the folder's lock)."""
-    for tmp in list(out.glob(".*.tmp*")) + list((out / "skymaps").glob(".*.tmp")):
+    for tmp in [*out.glob(".*.tmp*"), *out.glob(".*.piso-tmp"), *(out / "skymaps").glob(".*.tmp"),
+                *(out / "skymaps").glob(".*.piso-tmp")]:
         tmp.unlink(missing_ok=True)
     for tmp in (out / "skymaps").glob(".tmp-*"):
         shutil.rmtree(tmp, ignore_errors=True)

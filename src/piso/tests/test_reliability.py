@@ -306,7 +306,7 @@ def glade_source(tmp_path_factory):
     return write_synthetic_glade_plus(tmp_path_factory.mktemp("glade") / "GLADE+.txt", 2000, seed=4)
 
 
-INGEST = dict(chunk_rows=400, max_rows=700, progress=False)
+INGEST = dict(chunk_rows=500, max_rows=1000, progress=False)
 
 
 def _ingest(source, out):
@@ -369,6 +369,7 @@ def test_kill_and_resume_ingest(glade_source, tmp_path):
     """>= 20 SIGKILLs at random moments; every chain of kills then a rerun ends with the store an
     uninterrupted ingest makes, and no stray file."""
     ref = tmp_path / "ref"
+    _ingest(glade_source, tmp_path / "warm")  # every module imported before the forks
     t0 = time.perf_counter()
     assert forked(lambda: _ingest(glade_source, ref)) == 0
     full = time.perf_counter() - t0
@@ -531,16 +532,21 @@ def test_campaign_corrupt_map_is_one_warning_without_dask_noise(sim_folder, tmp_
 
 def test_kill_and_resume_campaign(sim_folder, tmp_path):
     """>= 20 SIGKILLs at random moments; each chain ends with the table of an uninterrupted run."""
+    from piso.study.campaign import find_events, run_event
+
     ref = tmp_path / "ref"
+    run_event(find_events([sim_folder])[0][0], _settings())  # imports all a child needs (no Dask here)
+    import distributed  # noqa: F401
+
     t0 = time.perf_counter()
     assert forked(lambda: _campaign(sim_folder, ref)) == 0
     full = time.perf_counter() - t0
     expected, files = _rows(ref), tree(ref)
     rng = random.Random(61)
     kills = 0
-    for chain in range(5):
+    for chain in range(4):
         out = tmp_path / f"run{chain}"
-        for _ in range(4):
+        for _ in range(5):
             forked(lambda: _campaign(sim_folder, out), kill_after=rng.uniform(0.05, full))
             kills += 1
         assert forked(lambda: _campaign(sim_folder, out)) == 0
@@ -588,3 +594,15 @@ def test_simulation_corrupt_settings_reported(tmp_path):
     truth.write_text("file,coinc_event_id,ra_deg,dec_deg\n")
     with pytest.raises(PisoError, match="missing column"):
         sim.read_truth(out)
+
+
+def test_simulation_leftovers_of_a_killed_run_are_removed(tmp_path):
+    sim = importlib.import_module("piso.study.simulate")
+    out = tmp_path / "sim"
+    (out / "skymaps" / ".tmp-7-123-456").mkdir(parents=True)
+    (out / "skymaps" / ".tmp-7-123-456" / "localize.log").write_text("half")
+    for name in (".psd.tmp.xml.gz", ".truth.csv.99-abcd.piso-tmp", "skymaps/.7.multiorder.fits.1.tmp"):
+        (out / name).write_text("x")
+    (out / "keep.txt").write_text("mine")
+    sim._clean_leftovers(out)
+    assert tree(out) == ["keep.txt"]
