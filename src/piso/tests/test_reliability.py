@@ -152,6 +152,7 @@ def test_negative_value_is_read_as_a_value_not_an_option():
     (["simulate", "--network", "H1", "H1", "-o", "OUT"], "--network"),
     (["simulate", "--max-distance", "225", "-o", "OUT"], "--max-distance"),
     (["campaign", "DIR", "-o", "OUT"], "truth.csv"),
+    (["plan", "--example", "--catalog", "DIR", "-q"], "is a folder"),
     (["campaign", "DIR", "-o", "OUT", "--time", "-2h"], "--time"),
 ])
 def test_other_commands_one_line_and_nothing_left(tmp_path, argv, needle):
@@ -606,3 +607,25 @@ def test_simulation_leftovers_of_a_killed_run_are_removed(tmp_path):
     (out / "keep.txt").write_text("mine")
     sim._clean_leftovers(out)
     assert tree(out) == ["keep.txt"]
+
+
+def test_simulation_products_checksummed(tmp_path):
+    """A coinc file cut short (once an EOFError) or a truth table cut to its header (once 0 events
+    counted) is not trusted: its checksum no longer matches, so it is made again."""
+    sim = importlib.import_module("piso.study.simulate")
+    out = tmp_path / "sim"
+    out.mkdir()
+    coinc, truth = out / "coinc.xml.gz", out / "truth.csv"
+    coinc.write_bytes(gzip.compress(b"<LIGO_LW>" + b"x" * 10000 + b"</LIGO_LW>"))
+    truth.write_text((SIMULATED / "truth.csv").read_text())
+    products = sim._Products(out)
+    products.record(coinc.name, truth.name)
+    assert products.intact(coinc.name, fileio.verify_gzip) and products.intact(truth.name, print)
+    coinc.write_bytes(coinc.read_bytes()[:-20])
+    truth.write_text(truth.read_text().splitlines()[0] + "\n")
+    again = sim._Products(out)
+    assert not again.intact(coinc.name, fileio.verify_gzip)
+    assert not again.intact(truth.name, lambda p: sim.read_truth(p.parent))
+    # without a recorded checksum the read-back check decides
+    (out / sim.PRODUCTS).unlink()
+    assert not sim._Products(out).intact(coinc.name, fileio.verify_gzip)
