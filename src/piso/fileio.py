@@ -288,7 +288,8 @@ def check_fits(path):
 
     For a gzipped file the declared size is compared with the length in the gzip
     trailer; only when they differ is it decompressed to the end (CRC checked). Returns a short summary
-    dict (``hdus``: number of HDUs; ``tables``: number of table extensions); raises a
+    dict (``hdus``: number of HDUs; ``tables``: number of table extensions;
+    ``primary_data``: whether the primary HDU holds data); raises a
     PisoError "truncated or corrupt FITS file" if the file ends early. A file that does
     not start like FITS is left to the FITS reader to report (``hdus`` = 0).
     """
@@ -302,6 +303,7 @@ def check_fits(path):
             raw.seek(-4, os.SEEK_END)
             isize = int.from_bytes(raw.read(4), "little")
     hdus = tables = 0
+    primary_data = False
     try:
         with opener(path, "rb") as f:
             first = True
@@ -310,9 +312,9 @@ def check_fits(path):
                 while not ended:
                     block = f.read(_BLOCK)
                     if not block and got == 0 and not first:
-                        return {"hdus": hdus, "tables": tables}  # clean end after the last HDU
+                        return {"hdus": hdus, "tables": tables, "primary_data": primary_data}  # clean end after the last HDU
                     if first and got == 0 and not block.startswith(b"SIMPLE  ="):
-                        return {"hdus": 0, "tables": 0}
+                        return {"hdus": 0, "tables": 0, "primary_data": False}
                     if len(block) < _BLOCK:
                         raise PisoError(f"{path}: truncated or corrupt FITS file (a header ends early)")
                     got += 1
@@ -326,13 +328,15 @@ def check_fits(path):
                             cards[key] = card[10:].split("/")[0].strip()
                     if not ended and not first and got > 10000:
                         raise PisoError(f"{path}: truncated or corrupt FITS file (no END card)")
+                if first:
+                    primary_data = _header_size(cards) > 0
                 first = False
                 hdus += 1
                 if "XTENSION" in cards and "TABLE" in str(cards["XTENSION"]):
                     tables += 1
                 need = _header_size(cards)
                 if isize is not None and f.tell() + need == isize:
-                    return {"hdus": hdus, "tables": tables}  # the gzip trailer says this is the end
+                    return {"hdus": hdus, "tables": tables, "primary_data": primary_data}  # the gzip trailer says this is the end
                 while need:
                     chunk = f.read(min(need, 1 << 22))
                     if not chunk:

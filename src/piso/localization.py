@@ -602,7 +602,7 @@ def _read_healpix_table(path):
         layout = check_fits(p)
     except OSError as exc:
         raise _read_error(path, f"cannot read ({_one_line(exc)})") from None
-    if layout["hdus"] and not layout["tables"]:
+    if layout["hdus"] == 1 and not layout["tables"] and not layout["primary_data"]:
         raise _read_error(path, "truncated or corrupt FITS file, or not a sky map (no table after the "
                                 "primary header)")
     try:

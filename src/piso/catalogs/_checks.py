@@ -161,9 +161,10 @@ def _duplicates(catalog, rows, keep, *, drop):
     if n < 2:
         return dup
     idx = np.flatnonzero(keep)
-    ids = np.asarray(catalog.id)[idx]
+    ids = np.asarray(catalog.id).astype(str)[idx]
     _, first, inverse = np.unique(ids, return_index=True, return_inverse=True)
-    repeat_id = first[inverse] != np.arange(idx.size)
+    placeholder = np.isin(np.char.lower(np.char.strip(ids)), list(MISSING_STRINGS) + ["---", "-", "--"])
+    repeat_id = (first[inverse] != np.arange(idx.size)) & ~placeholder  # '---', '' etc. are no ids
     ra, dec, dist = (np.asarray(a, float)[idx] for a in (catalog.ra_deg, catalog.dec_deg, catalog.distance_mpc))
     order = np.lexsort((dist, dec, ra))
     same = np.zeros(idx.size, bool)
