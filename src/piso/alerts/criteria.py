@@ -367,6 +367,6 @@ def observable_fraction(localization, telescope, start, within, *, min_window=30
     cells = np.flatnonzero(localization.credible_area_cells(0.9))
     level, ipix = ah.uniq_to_level_ipix(localization.uniq[cells])
     ra, dec = ah.healpix_to_lonlat(ipix, ah.level_to_nside(level), order="nested")
-    prob = localization.probability[cells]
+    prob = localization.probability()[cells]
     ok = observable_mask(telescope, ra.deg, dec.deg, start, start + within, min_duration=min_window)
     return float(prob[ok].sum() / prob.sum())

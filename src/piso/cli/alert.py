@@ -48,6 +48,7 @@ def add_parser(sub):
                    help="more piso plan options for every telescope, quoted, e.g. '--cap 30min --method both'")
     o = p.add_argument_group("output")
     o.add_argument("-o", "--out", help="output folder OUT (default: [alerts] out of the config, else ./alerts)")
+    o.add_argument("-q", "--quiet", action="store_true", help="print only each plan's summary")
     o.add_argument("--again", action="store_true", help="plan a notice again that was handled before")
     o.add_argument("--allow-mock", action=__import__("argparse").BooleanOptionalAction, default=None,
                    help="plan mock/test events (MS.../TS...); default yes here unless the config says no")
@@ -93,6 +94,8 @@ def plan_extra(args):
         raise PisoError(f"--plan-options: {exc}") from None
     if args.start:
         extra += ["--start", args.start]
+    if args.quiet:
+        extra += ["--quiet"]
     return extra
 
 

@@ -30,7 +30,8 @@ examples:
 def add_parser(sub):
     p = sub.add_parser("plan", help="plan pointings for one event", description=DESCRIPTION,
                        formatter_class=Formatter)
-    p.add_argument("skymap", nargs="?", help="HEALPix FITS sky map (flat or multi-order, may be gzipped)")
+    p.add_argument("skymap", nargs="?", help="HEALPix FITS sky map (flat or multi-order, may be gzipped), "
+                   "an https:// URL of one, or a GraceDB superevent id (S230518h: its newest map)")
     p.add_argument("--example", action="store_true",
                    help="use the bundled GW170817 sky map and 50MGC catalog")
     g = p.add_argument_group("galaxies")
@@ -113,6 +114,9 @@ def request_from_args(args):
         raise PisoError("give a SKYMAP (or --example)")
     if not catalog:
         raise PisoError("give a galaxy --catalog (e.g. GLADE+; see the README for where to get it)")
+    from ..alerts.fetch import resolve_skymap
+
+    skymap = resolve_skymap(skymap)  # an http(s) URL or GraceDB superevent id: a cached local file
     columns = None
     if args.columns:
         from ..catalogs import parse_column_map
