@@ -176,13 +176,18 @@ def test_early_warning_without_a_map_is_skipped_with_the_reason(alerts_dir, cata
 
 
 def test_criteria_each_fail_on_one_line(alerts_dir, catalog, tmp_path):
+    import astropy_healpix as ah
     from ligo.skymap.io import read_sky_map
-    from ligo.skymap.postprocess import crossmatch
 
     notice = read_notice(_notice_path(alerts_dir, "preliminary"))
     (tmp_path / "m.fits").write_bytes(notice.skymap)
     sky = read_sky_map(str(tmp_path / "m.fits"), moc=True)
-    area90 = crossmatch(sky, contours=[0.9]).contour_areas[0]  # independent of piso
+    # 90 % area straight from the UNIQ cells, independent of piso.localization
+    level, _ = ah.uniq_to_level_ipix(sky["UNIQ"])
+    cell_sr = ah.nside_to_pixel_area(ah.level_to_nside(level)).to_value("sr")
+    order = np.argsort(-sky["PROBDENSITY"])
+    cum = np.cumsum((sky["PROBDENSITY"] * cell_sr)[order])
+    area90 = np.degrees(1) ** 2 * cell_sr[order][: np.searchsorted(cum, 0.9) + 1].sum()
     dist = sky.meta["distmean"]
     cases = [
         (dict(max_far="1e-14 Hz"), "max_far"),
@@ -333,3 +338,158 @@ def test_listen_needs_credentials_and_never_prints_them(catalog, tmp_path, capsy
     from piso.alerts.criteria import KafkaSettings
 
     assert "s3cret" not in repr(KafkaSettings(client_id="me", client_secret="s3cret"))
+
+
+# ------------------------------------------------------------------ maps by URL and superevent id
+
+@pytest.fixture
+def map_server(skymaps):
+    """A loopback HTTP server (127.0.0.1, a thread) serving a shared sky map; counts requests."""
+    import http.server
+    import threading
+
+    data = (skymaps / "MS181101ab_bayestar.multiorder.fits").read_bytes()
+    hits = []
+
+    class Handler(http.server.BaseHTTPRequestHandler):
+        def do_GET(self):
+            hits.append(self.path)
+            body, code = {"/maps/bayestar.multiorder.fits": (data, 200),
+                          "/maps/page.html": (b"<html>sign in</html>", 200)}.get(self.path, (b"no", 404))
+            self.send_response(code)
+            self.send_header("Content-Length", str(len(body)))
+            self.end_headers()
+            self.wfile.write(body)
+
+        def log_message(self, *args):
+            pass
+
+    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), Handler)
+    thread = threading.Thread(target=server.serve_forever, daemon=True)
+    thread.start()
+    yield f"http://127.0.0.1:{server.server_address[1]}/maps/", data, hits
+    server.shutdown()
+    server.server_close()
+
+
+def test_download_cache_from_a_loopback_server(map_server, tmp_path):
+    from piso.alerts.fetch import resolve_skymap
+
+    base, data, hits = map_server
+    url = base + "bayestar.multiorder.fits"
+    first = resolve_skymap(url, cache=tmp_path)
+    assert Path(first).read_bytes() == data and Path(first).is_relative_to(tmp_path / "skymaps")
+    assert resolve_skymap(url, cache=tmp_path) == first and len(hits) == 1  # second time: the cache
+    with pytest.raises(PisoError, match="HTTP 404"):
+        resolve_skymap(base + "gone.fits", cache=tmp_path)
+    with pytest.raises(PisoError, match="not a FITS"):
+        resolve_skymap(base + "page.html", cache=tmp_path)
+    assert len(list((tmp_path / "skymaps").iterdir())) == 1  # failures are not cached
+    with pytest.raises(PisoError, match="download failed"):
+        resolve_skymap("http://127.0.0.1:9/x.fits", cache=tmp_path)  # discard port: refused
+    assert resolve_skymap("local.fits") == "local.fits"
+
+
+def test_plan_takes_a_url_and_a_superevent_id(map_server, catalog, tmp_path, monkeypatch, capsys):
+    from piso.alerts import fetch
+    from piso.plan import Plan
+
+    base, data, hits = map_server
+    monkeypatch.setenv("PISO_CACHE_DIR", str(tmp_path / "cache"))
+    url = base + "bayestar.multiorder.fits"
+    args = ["--catalog", str(catalog), "--time", "20min", "--no-calibrators", "-q"]
+    assert main(["plan", url, *args, "-o", str(tmp_path / "a.ecsv")]) == 0
+    assert Plan.read(tmp_path / "a.ecsv").summary["event"] == "MS181101ab"
+    assert len(list((tmp_path / "cache" / "skymaps").iterdir())) == 1
+    asked = []
+    monkeypatch.setattr(fetch, "superevent_skymap_url", lambda sid, **kw: asked.append(sid) or url)
+    assert main(["plan", "S230518h", *args, "-o", str(tmp_path / "b.ecsv")]) == 0
+    assert asked == ["S230518h"] and len(hits) == 1  # resolved through the id, served from the cache
+    assert Plan.read(tmp_path / "b.ecsv").summary["probability"] == Plan.read(tmp_path / "a.ecsv").summary["probability"]
+
+
+def test_voevent_notice_plans_on_its_map_url(map_server, alerts_dir, catalog, tmp_path, monkeypatch, capsys):
+    base, data, hits = map_server
+    monkeypatch.setenv("PISO_CACHE_DIR", str(tmp_path / "cache"))
+    xml = (alerts_dir / "MS181101ab-2-Preliminary.xml").read_text()
+    xml = xml.replace("https://emfollow.docs.ligo.org/userguide/_static/", base).replace(",0\"", "\"")
+    (tmp_path / "p.xml").write_text(xml)
+    out = tmp_path / "out"
+    assert main(["alert", str(tmp_path / "p.xml"), "--catalog", str(catalog), "-o", str(out), *PLAN]) == 0
+    assert "planned: the sky map at " + base in capsys.readouterr().out
+    assert (out / "MS181101ab" / "01-PRELIMINARY" / "skymap.multiorder.fits").read_bytes() == data
+    assert main(["alert", str(alerts_dir / "MS181101ab-5-Retraction.xml"), "-o", str(out), "--catalog", str(catalog)]) == 0
+    assert json.loads((out / "MS181101ab" / "state.json").read_text())["retracted"]
+
+
+def test_gracedb_lookup_builds_the_public_api_urls(monkeypatch):
+    """The real ligo-gracedb client, with its HTTP adapter replaced (no network)."""
+    import requests
+    from ligo.gracedb.rest import GraceDb
+
+    from piso.alerts.fetch import is_superevent_id, superevent_skymap_url
+
+    api = "https://gracedb.ligo.org/api/"
+    root = {"templates": {"superevent-log-list-template": api + "superevents/{superevent_id}/logs/",
+                          "superevent-file-detail-template": api + "superevents/{superevent_id}/files/{file_name}"}}
+    logs = {"log": [{"N": 3, "filename": "bayestar.multiorder.fits", "file_version": 0},
+                    {"N": 9, "filename": "Bilby.multiorder.fits", "file_version": 1},
+                    {"N": 12, "filename": "Bilby.multiorder.png", "file_version": 0},
+                    {"N": 7, "filename": "bayestar.multiorder.fits", "file_version": 1}]}
+    answers = {api: root, api + "superevents/S230518h/logs/": logs}
+    urls = []
+
+    class Adapter(requests.adapters.BaseAdapter):
+        def send(self, request, **kwargs):
+            urls.append(request.url)
+            r = requests.models.Response()
+            r.status_code, r.url, r.request = (200 if request.url in answers else 404), request.url, request
+            r._content = json.dumps(answers.get(request.url, {})).encode()
+            r.headers["Content-Type"] = "application/json"
+            return r
+
+        def close(self):
+            pass
+
+    client = GraceDb(service_url=api, force_noauth=True)
+    client.mount("https://", Adapter())
+    url = superevent_skymap_url("S230518h", client=client)
+    assert urls == [api, api + "superevents/S230518h/logs/"]
+    assert url == api + "superevents/S230518h/files/Bilby.multiorder.fits,1"  # newest map in the log
+    with pytest.raises(PisoError, match="S230519x: GraceDB look-up failed"):
+        superevent_skymap_url("S230519x", client=client)
+    assert is_superevent_id("S230518h") and is_superevent_id("MS181101ab") and not is_superevent_id("map.fits")
+    assert not is_superevent_id("G123456")
+
+
+def test_kafka_consumer_is_lazy_and_configured_for_resuming(monkeypatch):
+    import subprocess
+    import sys
+    import types
+
+    code = ("import sys, piso.cli, piso.alerts.listen, piso.alerts.fetch; "
+            "print(sorted(m for m in ('gcn_kafka', 'confluent_kafka', 'ligo.gracedb.rest') if m in sys.modules))")
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[2])}
+    assert subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
+                          check=True).stdout.strip() == "[]"
+    made = {}
+
+    class Consumer:
+        def __init__(self, config=None, client_id=None, client_secret=None, domain=None):
+            made.update(config=config, client_id=client_id, secret=client_secret, domain=domain)
+
+        def subscribe(self, topics):
+            made["topics"] = topics
+
+    monkeypatch.setitem(sys.modules, "gcn_kafka", types.SimpleNamespace(Consumer=Consumer))
+    monkeypatch.setenv("GCN_KAFKA_CLIENT_ID", "abc")
+    monkeypatch.setenv("GCN_KAFKA_CLIENT_SECRET", "xyz")
+    from piso.alerts.criteria import KafkaSettings
+    from piso.alerts.listen import kafka_consumer
+
+    kafka_consumer(KafkaSettings())
+    first = dict(made)
+    kafka_consumer(KafkaSettings())
+    assert made["config"]["group.id"] == first["config"]["group.id"]  # the same group after a restart
+    assert made["config"]["enable.auto.offset.store"] is False
+    assert (made["client_id"], made["secret"], made["topics"]) == ("abc", "xyz", ["igwn.gwalert"])
