@@ -114,8 +114,8 @@ def run(args):
         raise PisoError("give a NOTICE file (or - for standard input), or --write-config PATH")
     config = config_from_args(args)
     extra = plan_extra(args)
-    check_setups(config, extra)
     notice = read_notice(args.notice)
+    check_setups(config, extra)
     outcome = handle_notice(notice, config, allow_mock=True, again=args.again, extra=extra)
     print(outcome.line)
     return 2 if outcome.status == "error" else 0

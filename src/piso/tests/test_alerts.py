@@ -113,7 +113,7 @@ def test_corrupted_notices_are_rejected_on_one_line(alerts_dir, tmp_path, capsys
         assert str(path) in msg and field in msg and "\n" not in msg and len(msg) < 400, msg
         assert main(["alert", str(path), "-o", str(tmp_path / "out")]) == 2
         e = capsys.readouterr().err.strip().splitlines()
-        assert len(e) == 1 and e[0].startswith("piso: error:")
+        assert len(e) == 1 and e[0].startswith(f"piso: error: {path}: ") and field in e[0], e
     assert not (tmp_path / "out").exists()  # nothing planned, no folder made
     avro = (alerts_dir / "MS181101ab-preliminary.avro").read_bytes()
     with pytest.raises(PisoError, match="Avro"):
@@ -173,6 +173,17 @@ def test_early_warning_without_a_map_is_skipped_with_the_reason(alerts_dir, cata
     assert not list((out / "MS181101ab" / "01-EARLYWARNING").glob("*.ecsv"))
     assert main(["alert", str(alerts_dir / "MS181101ab-preliminary_displayexample.json"), *args]) == 0
     assert "not valid base64" in capsys.readouterr().out
+
+
+def test_alert_reads_standard_input(alerts_dir, catalog, tmp_path, monkeypatch, capsys):
+    import io
+    import sys
+
+    data = _notice_path(alerts_dir, "retraction").read_bytes()
+    monkeypatch.setattr(sys, "stdin", io.TextIOWrapper(io.BytesIO(data)))
+    assert main(["alert", "-", "--catalog", str(catalog), "-o", str(tmp_path)]) == 0
+    assert capsys.readouterr().out.startswith("MS181101ab/01-RETRACTION: retracted")
+    assert json.loads((tmp_path / "MS181101ab" / "01-RETRACTION" / "notice.json").read_text())["source"] == "<stdin>"
 
 
 def test_criteria_each_fail_on_one_line(alerts_dir, catalog, tmp_path):
@@ -241,7 +252,7 @@ def test_observable_fraction_agrees_with_astropy_altaz(alerts_dir, tmp_path):
 
 # ------------------------------------------------------------------ config file
 
-def test_example_config_is_valid_and_bad_keys_are_named(catalog, tmp_path, capsys):
+def test_example_config_is_valid_and_bad_keys_are_named(alerts_dir, catalog, tmp_path, capsys):
     path = tmp_path / "piso.toml"
     assert main(["alert", "--write-config", str(path)]) == 0
     assert path.read_text() == EXAMPLE_CONFIG
@@ -260,7 +271,7 @@ def test_example_config_is_valid_and_bad_keys_are_named(catalog, tmp_path, capsy
                        ("[[telescope]]\ntelescope = 'vla'\nbandd = 'S'\n", "bandd"),
                        ("[alerts\n", "TOML")]:
         bad.write_text(text + f"\n[alerts]\ncatalog = '{catalog}'\n" if word != "TOML" else text)
-        rc = main(["alert", "x.json", "--config", str(bad)])
+        rc = main(["alert", str(_notice_path(alerts_dir, "retraction")), "--config", str(bad)])
         err = capsys.readouterr().err.strip().splitlines()
         assert rc == 2 and len(err) == 1 and word in err[0], err
 
