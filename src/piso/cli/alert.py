@@ -1,7 +1,7 @@
 """``piso alert``: from one IGWN notice to plans for each telescope."""
 
+import argparse
 import shlex
-import sys
 
 from ..errors import PisoError
 from ._options import Formatter
@@ -19,7 +19,8 @@ the reason; a notice that fails a criterion says which, on one line (also in the
 folder's result.txt). The same notice given twice is planned once (OUT/ledger.jsonl).
 
 Without --config, the plan options given here make one telescope's plan and no
-criterion is applied.
+criterion is applied beyond the defaults: CBC alerts only (Burst alerts carry no
+distance), mock events (MS...) planned.
 
 examples:
   piso alert --write-config piso.toml
@@ -38,7 +39,7 @@ def add_parser(sub):
     g = p.add_argument_group("plan options (override the config file; --telescope replaces its telescopes)")
     g.add_argument("--catalog", help="galaxy catalog file or store")
     g.add_argument("--telescope", help="vla, meerkat, atca, ugmrt, or a profile .toml/.yaml")
-    g.add_argument("--band", help="observing band (default: the telescope's default in piso plan)")
+    g.add_argument("--band", help="observing band (piso plan's default: S)")
     g.add_argument("--time", help="time on source, e.g. 2h")
     g.add_argument("--start", help="block start: ISO time in UTC, now, or auto (piso plan's default)")
     g.add_argument("--no-calibrators", action="store_true", help="plan targets only")
@@ -50,7 +51,7 @@ def add_parser(sub):
     o.add_argument("-o", "--out", help="output folder OUT (default: [alerts] out of the config, else ./alerts)")
     o.add_argument("-q", "--quiet", action="store_true", help="print only each plan's summary")
     o.add_argument("--again", action="store_true", help="plan a notice again that was handled before")
-    o.add_argument("--allow-mock", action=__import__("argparse").BooleanOptionalAction, default=None,
+    o.add_argument("--allow-mock", action=argparse.BooleanOptionalAction, default=None,
                    help="plan mock/test events (MS.../TS...); default yes here unless the config says no")
     p.set_defaults(run=run)
     return p

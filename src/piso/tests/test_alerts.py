@@ -248,6 +248,14 @@ def test_observable_fraction_agrees_with_astropy_altaz(alerts_dir, tmp_path):
     alt = c.transform_to(AltAz(obstime=times, location=vla.location)).alt.deg
     assert (alt > 20).sum() * 0.25 > 1  # well up for hours: the whole region is observable
     assert frac > 0.95
+    import dataclasses
+
+    from astropy.coordinates import EarthLocation
+
+    arctic = dataclasses.replace(vla, location=EarthLocation(lon=0 * u.deg, lat=80 * u.deg, height=0 * u.m))
+    alt = c.transform_to(AltAz(obstime=times, location=arctic.location)).alt.deg
+    assert alt.max() < 0  # never rises there
+    assert observable_fraction(loc, arctic, start, 24 * u.h) == 0
 
 
 # ------------------------------------------------------------------ config file
