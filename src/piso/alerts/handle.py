@@ -255,7 +255,7 @@ def handle_notice(notice, config: AlertConfig, *, allow_mock=True, again=False, 
     state = _load_state(state_path, notice.superevent_id)
     folder = _new_folder(event_dir, notice.alert_type)
     write_files({folder / "notice.json": json.dumps(notice.summary(), indent=2, default=str) + "\n"})
-    status, plans, lines = _decide_and_plan(notice, config, state, folder, allow_mock, extra, stream)
+    status, plans, lines, map_hash = _decide_and_plan(notice, config, state, folder, allow_mock, extra, stream)
     name = f"{notice.superevent_id}/{folder.name}"
     line = f"{name}: {status}: {'; '.join(lines)}"
     write_files({folder / "result.txt": line + "\n"})
@@ -263,7 +263,8 @@ def handle_notice(notice, config: AlertConfig, *, allow_mock=True, again=False, 
         state["retracted"] = True
         state["retracted_by"] = folder.name
     state["notices"].append({"folder": folder.name, "alert_type": notice.alert_type,
-                             "time_created": notice.time_created, "status": status, "key": notice.key})
+                             "time_created": notice.time_created, "status": status, "key": notice.key,
+                             "skymap_sha256": map_hash})
     write_files({state_path: json.dumps(state, indent=2) + "\n"}, force=True)
     from astropy.time import Time
 
@@ -274,28 +275,32 @@ def handle_notice(notice, config: AlertConfig, *, allow_mock=True, again=False, 
 
 
 def _decide_and_plan(notice, config, state, folder, allow_mock, extra, stream):
-    """(status, plan paths, reasons/results)."""
+    """(status, plan paths, reasons/results, sky map hash)."""
+    import hashlib
+
     from ..localization import Localization
 
     if notice.alert_type == "RETRACTION":
         return "retracted", [], [f"{notice.superevent_id} was retracted; nothing planned"
-                                 + (" (its earlier plans are kept)" if state["notices"] else "")]
+                                 + (" (its earlier plans are kept)" if state["notices"] else "")], None
     if state.get("retracted"):
-        return "skipped", [], [f"{notice.superevent_id} was retracted before ({state.get('retracted_by')})"]
+        return "skipped", [], [f"{notice.superevent_id} was retracted before ({state.get('retracted_by')})"], None
     verdict = check_notice(notice, config.criteria, allow_mock=allow_mock)
     if not verdict.ok:
-        return "skipped", [], [verdict.reason]
+        return "skipped", [], [verdict.reason], None
     data, what = _skymap_bytes(notice, config)
     if data is None:
-        return "skipped", [], [f"no usable sky map in this {notice.alert_type} notice: {what}"]
+        return "skipped", [], [f"no usable sky map in this {notice.alert_type} notice: {what}"], None
+    map_hash = hashlib.sha256(data).hexdigest()
     skymap = folder / "skymap.multiorder.fits"
     write_files({skymap: data})
     loc = Localization.read(skymap)
     verdict = check_skymap(loc, config.criteria)
     if not verdict.ok:
-        return "skipped", [], [verdict.reason]
+        return "skipped", [], [verdict.reason], map_hash
     facts = verdict.facts
-    head = (f"{what}, 90% area {facts['area_90_deg2']:.0f} deg2"
+    same = [n["folder"] for n in state["notices"] if n.get("skymap_sha256") == map_hash]
+    head = (f"{what}{f' (the same map as {same[-1]})' if same else ''}, 90% area {facts['area_90_deg2']:.0f} deg2"
             + (f", distance {facts['distmean_mpc']:.0f} Mpc" if facts["distmean_mpc"] else ""))
     ev_time = notice.event_time
     if ev_time is not None:
@@ -323,5 +328,5 @@ def _decide_and_plan(notice, config, state, folder, allow_mock, extra, stream):
         plans.append(path)
         lines.append(text)
     if plans:
-        return "planned", plans, lines
-    return ("error" if errors else "skipped"), plans, lines
+        return "planned", plans, lines, map_hash
+    return ("error" if errors else "skipped"), plans, lines, map_hash

@@ -147,6 +147,8 @@ def test_alert_plans_every_notice_and_retraction_plans_nothing(alerts_dir, catal
         want = doc["external_coinc"]["combined_skymap"] if doc["external_coinc"] else doc["event"]["skymap"]
         assert (folder / "skymap.multiorder.fits").read_bytes() == base64.b64decode(want)
         seen[folder] = (folder / "vla-s.ecsv").read_bytes()
+        # an UPDATE is planned again (the block starts later); an unchanged map is pointed out
+        assert ("the same map as" in last) == (name not in ("earlywarning", "ext-update"))  # all one map here
     state = json.loads((out / "MS181101ab" / "state.json").read_text())
     assert state["retracted"] and [n["alert_type"] for n in state["notices"]][-1] == "RETRACTION"
     assert [n["status"] for n in state["notices"]] == ["planned"] * 5 + ["retracted"]
