@@ -255,7 +255,10 @@ def handle_notice(notice, config: AlertConfig, *, allow_mock=True, again=False, 
     state = _load_state(state_path, notice.superevent_id)
     folder = _new_folder(event_dir, notice.alert_type)
     write_files({folder / "notice.json": json.dumps(notice.summary(), indent=2, default=str) + "\n"})
-    status, plans, lines, map_hash = _decide_and_plan(notice, config, state, folder, allow_mock, extra, stream)
+    try:
+        status, plans, lines, map_hash = _decide_and_plan(notice, config, state, folder, allow_mock, extra, stream)
+    except PisoError as exc:  # e.g. a sky map that is not a valid HEALPix map: recorded, tried again later
+        status, plans, lines, map_hash = "error", [], [" ".join(str(exc).split())], None
     name = f"{notice.superevent_id}/{folder.name}"
     line = f"{name}: {status}: {'; '.join(lines)}"
     write_files({folder / "result.txt": line + "\n"})

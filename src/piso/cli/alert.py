@@ -2,6 +2,7 @@
 
 import argparse
 import shlex
+import sys
 
 from ..errors import PisoError
 from ._options import Formatter
@@ -118,5 +119,8 @@ def run(args):
     notice = read_notice(args.notice)
     check_setups(config, extra)
     outcome = handle_notice(notice, config, allow_mock=True, again=args.again, extra=extra)
+    if outcome.status == "error":
+        print(f"piso: error: {outcome.line}", file=sys.stderr)
+        return 2
     print(outcome.line)
-    return 2 if outcome.status == "error" else 0
+    return 0

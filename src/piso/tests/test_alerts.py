@@ -175,6 +175,16 @@ def test_early_warning_without_a_map_is_skipped_with_the_reason(alerts_dir, cata
     assert not list((out / "MS181101ab" / "01-EARLYWARNING").glob("*.ecsv"))
     assert main(["alert", str(alerts_dir / "MS181101ab-preliminary_displayexample.json"), *args]) == 0
     assert "not valid base64" in capsys.readouterr().out
+    # a FITS file that is not a sky map: an error on one line, recorded, and tried again next time
+    doc = json.loads(_notice_path(alerts_dir, "initial").read_bytes())
+    doc["event"]["skymap"] = base64.b64encode(b"SIMPLE  =" + b" " * 2871).decode()
+    path.write_text(json.dumps(doc))
+    assert main(["alert", str(path), *args]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("piso: error: MS181101ab/03-INITIAL: error: ")
+    assert "skymap.multiorder.fits" in err[0]
+    assert main(["alert", str(path), *args]) == 2
+    assert (out / "MS181101ab" / "04-INITIAL" / "result.txt").is_file()
 
 
 def test_alert_reads_standard_input(alerts_dir, catalog, tmp_path, monkeypatch, capsys):
