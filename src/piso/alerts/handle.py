@@ -203,9 +203,11 @@ def _plan_one(setup, skymap, config, folder, extra, stream):
         plan_cli.run(args)
     write_files({folder / f"{setup.label}.txt": report.getvalue()})
     path = Path(args.output)
-    s = Plan.read(path).summary
-    return path, (f"{setup.label} {s.get('n_pointings', '?')} pointings, "
-                  f"P={float(s.get('probability', float('nan'))):.3f}")
+    try:
+        s = Plan.read(path).summary
+        return path, (f"{setup.label} {s['n_pointings']} pointings, P={float(s['probability']):.3f}")
+    except (PisoError, KeyError, TypeError, ValueError):  # another plan layout (e.g. several epochs)
+        return path, f"{setup.label} planned ({path.name})"
 
 
 def _start_time(extra, setup):
