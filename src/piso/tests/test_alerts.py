@@ -187,15 +187,17 @@ def test_early_warning_without_a_map_is_skipped_with_the_reason(alerts_dir, cata
     assert (out / "MS181101ab" / "04-INITIAL" / "result.txt").is_file()
 
 
-def test_alert_reads_standard_input(alerts_dir, catalog, tmp_path, monkeypatch, capsys):
+def test_avro_notice_from_standard_input_plans(alerts_dir, catalog, tmp_path, monkeypatch, capsys):
     import io
     import sys
 
-    data = _notice_path(alerts_dir, "retraction").read_bytes()
+    data = (alerts_dir / "MS181101ab-preliminary.avro").read_bytes()
     monkeypatch.setattr(sys, "stdin", io.TextIOWrapper(io.BytesIO(data)))
-    assert main(["alert", "-", "--catalog", str(catalog), "-o", str(tmp_path)]) == 0
-    assert capsys.readouterr().out.startswith("MS181101ab/01-RETRACTION: retracted")
-    assert json.loads((tmp_path / "MS181101ab" / "01-RETRACTION" / "notice.json").read_text())["source"] == "<stdin>"
+    assert main(["alert", "-", "--catalog", str(catalog), "-o", str(tmp_path), *PLAN]) == 0
+    assert capsys.readouterr().out.strip().splitlines()[-1].startswith("MS181101ab/01-PRELIMINARY: planned:")
+    folder = tmp_path / "MS181101ab" / "01-PRELIMINARY"
+    doc = json.loads((folder / "notice.json").read_text())
+    assert (doc["source"], doc["format"]) == ("<stdin>", "avro") and (folder / "vla.ecsv").is_file()
 
 
 def test_criteria_each_fail_on_one_line(alerts_dir, catalog, tmp_path):
