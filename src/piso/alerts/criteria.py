@@ -228,7 +228,7 @@ max_distance = "300Mpc"         # posterior mean distance (sky map DISTMEAN)
 max_area = "1000deg2"           # 90 % credible area
 min_observable = 0.2            # share of the 90 % region observable from a telescope ...
 observable_within = "24h"       # ... within this time of planning; else that telescope is skipped
-allow_mock = false              # plan MS/TS mock events (piso listen: default false)
+# allow_mock = true             # MS/TS mock events: default planned by piso alert, not by piso listen
 use_combined_skymap = true      # GW + GRB combined map for an external coincidence
 
 # One table per telescope: any `piso plan` long option (dashes or underscores),

@@ -251,7 +251,7 @@ def handle_notice(notice, config: AlertConfig, *, allow_mock=True, again=False, 
     prior = ledger.seen(notice.key)
     if prior and not again:
         return Outcome("duplicate", f"{notice.superevent_id} {notice.alert_type}: already handled in "
-                                    f"{prior.get('folder')} ({prior.get('status')}); not planned again")
+                                    f"{prior.get('folder')} ({prior.get('status')}); not planned again (--again does)")
     event_dir = _event_folder(out, notice.superevent_id)
     state_path = event_dir / "state.json"
     state = _load_state(state_path, notice.superevent_id)
