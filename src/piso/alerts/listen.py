@@ -18,7 +18,7 @@ from ..errors import PisoError
 from .handle import handle_notice
 from .notice import decode_notice
 
-__all__ = ["listen", "kafka_consumer", "handle_message"]
+__all__ = ["listen", "kafka_consumer", "handle_message", "FileConsumer"]
 
 log = logging.getLogger("piso.alerts")
 
@@ -74,6 +74,36 @@ def listen(consumer, config, *, extra=(), stream=None, out=None, batch=10, timeo
                 except Exception as exc:  # offsets are an optimisation; the ledger dedupes
                     print(f"piso: warning: {_where(message)}: cannot store the offset: {exc}", file=out)
     return counts
+
+
+class _FileMessage:
+    def __init__(self, path, offset):
+        self.path, self._offset = path, offset
+
+    def value(self):
+        return self.path.read_bytes()
+
+    def error(self):
+        return None
+
+    def topic(self):
+        return str(self.path)
+
+    def offset(self):
+        return None
+
+
+class FileConsumer:
+    """The ``consume()`` interface over notice files: replay recorded notices through :func:`listen`."""
+
+    def __init__(self, paths):
+        from pathlib import Path
+
+        self.queue = [_FileMessage(Path(p), i) for i, p in enumerate(paths)]
+
+    def consume(self, num_messages=1, timeout=-1):
+        batch, self.queue = self.queue[:num_messages], self.queue[num_messages:]
+        return batch
 
 
 def kafka_consumer(settings):

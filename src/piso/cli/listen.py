@@ -17,6 +17,7 @@ gcn-kafka package: pip install 'piso[alerts]'.
 
 examples:
   piso alert --write-config piso.toml      # then edit it
+  piso listen --config piso.toml --replay MS181101ab-*.json   # try it on recorded notices
   piso listen --config piso.toml
 """
 
@@ -26,6 +27,8 @@ def add_parser(sub):
                        description=DESCRIPTION, formatter_class=Formatter)
     p.add_argument("--config", required=True, help="TOML file: criteria, telescopes, catalog, output, [kafka]")
     p.add_argument("-o", "--out", help="output folder (default: [alerts] out of the config)")
+    p.add_argument("--replay", nargs="+", metavar="NOTICE",
+                   help="feed these notice files through the listener instead of Kafka (to try a config)")
     p.set_defaults(run=run)
     return p
 
@@ -41,6 +44,15 @@ def run(args):
     if args.out:
         config.out = Path(args.out)
     check_setups(config)
+    if args.replay:
+        from ..alerts.listen import FileConsumer, listen
+
+        missing = [p for p in args.replay if not Path(p).is_file()]
+        if missing:
+            raise PisoError(f"{missing[0]}: no such notice file")
+        counts = listen(FileConsumer(args.replay), config, timeout=0, idle_stop=1)
+        print("piso listen: " + ", ".join(f"{n} {k}" for k, n in sorted(counts.items())))
+        return 0
     config.kafka.credentials()  # refuse before connecting
     print(f"piso listen: topics {', '.join(config.kafka.topics)} on {config.kafka.domain}; plans in {config.out}",
           flush=True)

@@ -526,3 +526,17 @@ def test_kafka_consumer_is_lazy_and_configured_for_resuming(monkeypatch):
     assert made["config"]["group.id"] == first["config"]["group.id"]  # the same group after a restart
     assert made["config"]["enable.auto.offset.store"] is False
     assert (made["client_id"], made["secret"], made["topics"]) == ("abc", "xyz", ["igwn.gwalert"])
+
+
+def test_listen_replays_recorded_notices(alerts_dir, catalog, tmp_path, capsys):
+    path = tmp_path / "piso.toml"
+    path.write_text(f"[alerts]\ncatalog = '{catalog}'\nout = 'alerts'\n[criteria]\nallow_mock = true\n"
+                    "[[telescope]]\ntelescope = 'vla'\ntime = '20min'\nno_calibrators = true\nquiet = true\n")
+    (tmp_path / "junk.json").write_text("{}")
+    files = [str(_notice_path(alerts_dir, n)) for n in ("preliminary", "retraction")] + [str(tmp_path / "junk.json")]
+    assert main(["listen", "--config", str(path), "--replay", *files]) == 0
+    out = capsys.readouterr().out.strip().splitlines()
+    assert out[-1] == "piso listen: 1 error, 1 planned, 1 retracted"
+    assert any(ln.startswith("piso: error: ") and "junk.json" in ln and "superevent_id" in ln for ln in out)
+    assert sorted(p.name for p in (tmp_path / "alerts" / "MS181101ab").glob("[0-9]*")) == ["01-PRELIMINARY",
+                                                                                           "02-RETRACTION"]
