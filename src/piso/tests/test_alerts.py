@@ -540,3 +540,28 @@ def test_listen_replays_recorded_notices(alerts_dir, catalog, tmp_path, capsys):
     assert any(ln.startswith("piso: error: ") and "junk.json" in ln and "superevent_id" in ln for ln in out)
     assert sorted(p.name for p in (tmp_path / "alerts" / "MS181101ab").glob("[0-9]*")) == ["01-PRELIMINARY",
                                                                                            "02-RETRACTION"]
+
+
+def test_subprocess_contract_map_in_ecsv_out(map_server, catalog, tmp_path):
+    """What a portal (SkyPortal/M4OPT style) relies on: a map URL in, an ECSV plan with units out."""
+    import subprocess
+    import sys
+
+    import astropy.units as u
+    from astropy.table import Table
+
+    base, data, hits = map_server
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[2]), "PISO_CACHE_DIR": str(tmp_path)}
+    cmd = [sys.executable, "-c", "from piso.cli import entry_point; entry_point()", "plan"]
+    opts = ["--catalog", str(catalog), "--time", "20min", "-q", "-o", str(tmp_path / "plan.ecsv")]
+    proc = subprocess.run(cmd + [base + "bayestar.multiorder.fits", *opts], capture_output=True, text=True, env=env)
+    assert proc.returncode == 0, proc.stderr
+    t = Table.read(tmp_path / "plan.ecsv", format="ascii.ecsv")
+    for col, unit in (("ra_deg", u.deg), ("dec_deg", u.deg), ("exposure_s", u.s)):
+        assert t[col].unit == unit
+    assert {"name", "kind", "start_utc", "stop_utc"} <= set(t.colnames) and len(t) > 0
+    assert t.meta["summary"]["event"] == "MS181101ab"
+    opts[-1] = str(tmp_path / "other.ecsv")
+    proc = subprocess.run(cmd + [base + "gone.fits", *opts], capture_output=True, text=True, env=env)
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and proc.stderr.startswith("piso: error: ")
+    assert "gone.fits: download failed: HTTP 404" in proc.stderr and not (tmp_path / "other.ecsv").exists()
