@@ -247,6 +247,8 @@ def decode_notice(data, source="<notice>") -> Notice:
     PisoError
         One line naming the source and the field at fault if the notice is malformed.
     """
+    if data is None:
+        raise PisoError(f"{source}: empty notice")
     if isinstance(data, str):
         data = data.encode()
     head = bytes(data[:64]).lstrip()

@@ -565,3 +565,33 @@ def test_subprocess_contract_map_in_ecsv_out(map_server, catalog, tmp_path):
     proc = subprocess.run(cmd + [base + "gone.fits", *opts], capture_output=True, text=True, env=env)
     assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and proc.stderr.startswith("piso: error: ")
     assert "gone.fits: download failed: HTTP 404" in proc.stderr and not (tmp_path / "other.ecsv").exists()
+
+
+def test_notice_folders_are_numbered_once_and_never_reused(alerts_dir, tmp_path_factory):
+    """Any sequence of notices, repeats included: one new NN-TYPE folder per new notice, in order."""
+    from hypothesis import given, settings
+    from hypothesis import strategies as st
+
+    pool = [read_notice(_notice_path(alerts_dir, n)) for n in NOTICES]
+    pool.append(read_notice(alerts_dir / "MS181101ab-preliminary.avro"))  # the JSON preliminary again
+
+    @settings(max_examples=25, deadline=None)
+    @given(st.lists(st.integers(0, len(pool) - 1), max_size=12))
+    def check(picks):
+        out = tmp_path_factory.mktemp("seq")
+        cfg = AlertConfig(out=out, catalog="unused.ecsv", criteria=Criteria(allow_mock=False))
+        cfg.telescopes = [TelescopeSetup.from_dict({"telescope": "vla"})]
+        new = []
+        for i in picks:
+            outcome = handle_notice(pool[i], cfg)
+            if outcome.status == "duplicate":
+                assert pool[i].key in {pool[j].key for j in new}
+                continue
+            new.append(i)
+            assert outcome.folder.name == f"{len(new):02d}-{pool[i].alert_type}"
+            assert (outcome.folder / "result.txt").read_text().count("\n") == 1
+        folders = sorted((out / "MS181101ab").glob("[0-9]*")) if new else []
+        assert [f.name for f in folders] == [f"{k:02d}-{pool[i].alert_type}" for k, i in enumerate(new, 1)]
+        assert len({pool[i].key for i in new}) == len(new)
+
+    check()
