@@ -219,8 +219,11 @@ def _voevent(data, source):
     date = root.findtext("Who/Date") or ""
     event = None
     if alert_type != "RETRACTION":
-        groups = {g.get("name"): {p.get("name"): float(p.get("value")) for p in g.iter("Param")}
-                  for g in root.iter("Group") if g.get("name") in ("Classification", "Properties")}
+        try:
+            groups = {g.get("name"): {p.get("name"): float(p.get("value")) for p in g.iter("Param")}
+                      for g in root.iter("Group") if g.get("name") in ("Classification", "Properties")}
+        except (TypeError, ValueError):
+            raise PisoError(f"{source}: VOEvent Classification/Properties hold a value that is not a number") from None
         iso = root.findtext(".//ISOTime")
         try:
             far = float(params.get("FAR"))

@@ -118,6 +118,12 @@ def test_corrupted_notices_are_rejected_on_one_line(alerts_dir, tmp_path, capsys
     avro = (alerts_dir / "MS181101ab-preliminary.avro").read_bytes()
     with pytest.raises(PisoError, match="Avro"):
         decode_notice(avro[: len(avro) // 2], "half.avro")
+    xml = (alerts_dir / "MS181101ab-2-Preliminary.xml").read_text()
+    for bad, word in [(xml[:3000], "not a valid VOEvent"), (xml.replace('"9.11069936486e-14"', '"?"'), "FAR"),
+                      (xml.replace('value="Preliminary"', 'value="Soon"'), "AlertType"),
+                      (xml.replace('value="0.95"', 'value="high"'), "not a number")]:
+        with pytest.raises(PisoError, match=word):
+            decode_notice(bad, "bad.xml")
 
 
 # ------------------------------------------------------------------ piso alert
