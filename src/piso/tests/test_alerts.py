@@ -463,8 +463,8 @@ def test_voevent_notice_plans_on_its_map_url(map_server, alerts_dir, catalog, tm
 
 def test_gracedb_lookup_builds_the_public_api_urls(monkeypatch):
     """The real ligo-gracedb client, with its HTTP adapter replaced (no network)."""
-    import requests
-    from ligo.gracedb.rest import GraceDb
+    requests = pytest.importorskip("requests")
+    GraceDb = pytest.importorskip("ligo.gracedb.rest").GraceDb
 
     from piso.alerts.fetch import is_superevent_id, superevent_skymap_url
 
