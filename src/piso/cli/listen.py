@@ -8,8 +8,8 @@ Listen to the GCN Kafka topic igwn.gwalert and hand each notice to the same code
 `piso alert` (criteria, then one plan per configured telescope in
 OUT/SUPEREVENT/NN-ALERTTYPE/). A bad message is reported on one line and the
 listener goes on; notices already handled (OUT/ledger.jsonl) are not planned again
-after a restart. Mock events (MS...) are skipped unless the config sets
-allow_mock = true.
+after a restart. Mock events (MS...) are skipped from Kafka unless the config sets
+allow_mock = true; --replay plans them unless it sets allow_mock = false.
 
 Credentials: [kafka] client_id/client_secret in the config file, or the environment
 variables GCN_KAFKA_CLIENT_ID and GCN_KAFKA_CLIENT_SECRET (never printed). Needs the
@@ -50,7 +50,8 @@ def run(args):
         missing = [p for p in args.replay if not Path(p).is_file()]
         if missing:
             raise PisoError(f"{missing[0]}: no such notice file")
-        counts = listen(FileConsumer(args.replay), config, timeout=0, idle_stop=1)
+        # files chosen by hand: mock events planned unless the config says no (as piso alert)
+        counts = listen(FileConsumer(args.replay), config, timeout=0, idle_stop=1, allow_mock=True)
         print("piso listen: " + ", ".join(f"{n} {k}" for k, n in sorted(counts.items())))
         return 0
     config.kafka.credentials()  # refuse before connecting

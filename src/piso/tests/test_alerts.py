@@ -536,7 +536,7 @@ def test_kafka_consumer_is_lazy_and_configured_for_resuming(monkeypatch):
 
 def test_listen_replays_recorded_notices(alerts_dir, catalog, tmp_path, capsys):
     path = tmp_path / "piso.toml"
-    path.write_text(f"[alerts]\ncatalog = '{catalog}'\nout = 'alerts'\n[criteria]\nallow_mock = true\n"
+    path.write_text(f"[alerts]\ncatalog = '{catalog}'\nout = 'alerts'\n"
                     "[[telescope]]\ntelescope = 'vla'\ntime = '20min'\nno_calibrators = true\nquiet = true\n")
     (tmp_path / "junk.json").write_text("{}")
     files = [str(_notice_path(alerts_dir, n)) for n in ("preliminary", "retraction")] + [str(tmp_path / "junk.json")]
