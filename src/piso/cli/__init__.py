@@ -23,9 +23,10 @@ _NEGATIVE = re.compile(r"^-(?:\d|\.\d|inf\b|nan\b)", re.IGNORECASE)
 
 
 def _tools():
-    from . import campaign, catalog, plan, plot, simulate
+    from . import alert, campaign, catalog, listen, plan, plot, simulate
 
-    return {"plan": plan, "plot": plot, "catalog": catalog, "simulate": simulate, "campaign": campaign}
+    return {"plan": plan, "plot": plot, "catalog": catalog, "simulate": simulate, "campaign": campaign,
+            "alert": alert, "listen": listen}
 
 
 class _Warnings:
