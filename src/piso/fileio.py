@@ -77,28 +77,26 @@ def _recover(txn):
 
 
 def clean_stale(path):
-    """Remove the temporary files a killed run left for target ``path`` (only those).
+    """Remove what killed runs left in the folder of target ``path``.
 
-    Returns the number of files removed.
+    Only piso's own files count: unfinished multi-file writes (``.NAME.piso-txn``,
+    undone or completed) and temporary files (``*.piso-tmp``) whose writer is gone
+    (their lock is free). Returns the number of leftovers removed.
     """
     path = Path(path)
     folder = path.parent if path.parent != Path("") else Path(".")
     if not folder.is_dir():
         return 0
     n = 0
-    txn = folder / f".{path.name}{TXN_SUFFIX}"
-    if txn.exists() and _owner_gone(txn):
-        _recover(txn)
-        n += 1
-    for tmp in folder.glob(f".{_glob_escape(path.name)}.*{TMP_SUFFIX}"):
+    for txn in folder.glob(f".*{TXN_SUFFIX}"):
+        if _owner_gone(txn):
+            _recover(txn)
+            n += 1
+    for tmp in folder.glob(f".*{TMP_SUFFIX}"):
         if _owner_gone(tmp):
             tmp.unlink(missing_ok=True)
             n += 1
     return n
-
-
-def _glob_escape(name):
-    return "".join(f"[{c}]" if c in "*?[" else c for c in name)
 
 
 def check_targets(paths, *, force=False):

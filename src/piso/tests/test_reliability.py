@@ -438,7 +438,9 @@ def test_pair_is_written_whole_or_not_at_all(tmp_path):
 
     forked(killed_after_first_link)
     assert a.exists() and not b.exists()  # the state the kill left
-    fileio.check_targets([a, b])  # what piso plan does first: undo it
+    forked(lambda: (fileio._write_tmp(tmp_path / "other.ecsv", "x"), os.kill(os.getpid(), signal.SIGKILL)))
+    assert len(tree(tmp_path)) == 5  # a (and its temp file), the txn, b's temp file, the other's
+    fileio.check_targets([a, b])  # what piso plan does first: undo it, sweep dead writers' files
     assert tree(tmp_path) == []
     rng = random.Random(3)
     for _ in range(20):
