@@ -20,6 +20,7 @@ import json
 import math
 import os
 import secrets
+import time
 import zlib
 from pathlib import Path
 
@@ -32,6 +33,7 @@ __all__ = ["check_fits", "check_targets", "clean_stale", "lock", "read_json", "t
            "verify_gzip", "write_files"]
 
 TMP_SUFFIX = ".piso-tmp"
+NEW_SUFFIX = ".piso-new"
 TXN_SUFFIX = ".piso-txn"
 
 
@@ -96,6 +98,11 @@ def clean_stale(path):
         if _owner_gone(tmp):
             tmp.unlink(missing_ok=True)
             n += 1
+    for new in folder.glob(f".*{NEW_SUFFIX}"):  # killed between create and lock: rare, and old
+        with contextlib.suppress(OSError):
+            if time.time() - new.stat().st_mtime > 600:
+                new.unlink()
+                n += 1
     return n
 
 
@@ -120,10 +127,12 @@ def check_targets(paths, *, force=False):
 
 def _write_tmp(path, data):
     """A locked temporary file beside ``path`` holding ``data``; returns (name, fd)."""
-    tmp = path.with_name(f".{path.name}.{os.getpid()}-{secrets.token_hex(4)}{TMP_SUFFIX}")
-    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)  # the umask applies
+    name = f".{path.name}.{os.getpid()}-{secrets.token_hex(4)}"
+    new, tmp = path.with_name(name + NEW_SUFFIX), path.with_name(name + TMP_SUFFIX)
+    fd = os.open(new, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)  # the umask applies
     try:
         fcntl.flock(fd, fcntl.LOCK_EX)
+        os.rename(new, tmp)  # only a locked file carries the name the sweep looks for
         data = data if isinstance(data, (bytes, bytearray)) else str(data).encode("utf-8")
         view = memoryview(data)
         while view:
@@ -132,6 +141,7 @@ def _write_tmp(path, data):
     except BaseException:
         os.close(fd)
         tmp.unlink(missing_ok=True)
+        new.unlink(missing_ok=True)
         raise
     return tmp, fd
 
