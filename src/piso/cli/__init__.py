@@ -18,9 +18,10 @@ EXIT_BAD_INPUT = 2
 
 
 def _tools():
-    from . import campaign, catalog, plan, plot, simulate
+    from . import campaign, catalog, html_report, plan, plot, simulate
 
-    return {"plan": plan, "plot": plot, "catalog": catalog, "simulate": simulate, "campaign": campaign}
+    return {"plan": plan, "plot": plot, "report": html_report, "catalog": catalog, "simulate": simulate,
+            "campaign": campaign}
 
 
 def _one_line_warnings(message, category, filename, lineno, file=None, line=None):
