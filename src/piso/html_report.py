@@ -143,8 +143,9 @@ def _summary_rows(plan):
     if start is not None:
         rows.append(("block", f"{start.isot[:19]} to {end.isot[:19] if end is not None else '?'} UTC"
                      + (f"; last scan ends {str(s['end_utc'])[:19]}" if s.get("end_utc") else "")))
-    ncal = len(plan.pointings) - len(tg)
-    rows += [("scans", f"{len(plan.pointings)}: {len(tg)} target pointings, {ncal} calibrator scans"),
+    sc = planview.scans(plan)
+    ncal = sum(not x.is_target for x in sc)
+    rows += [("scans", f"{len(sc)}: {len(sc) - ncal} target scans of {len(tg)} pointings, {ncal} calibrator scans"),
              ("galaxies covered", str(plan.n_galaxies)),
              ("probability covered", f"{plan.probability:.4f} (galaxy-weighted share of the catalog "
                                      "galaxies in the map)"),
@@ -185,10 +186,14 @@ def _pointings_table(tid, plan):
               ("galaxies", ""), ("probability", ""), ("beam prob.", ""), ("cum. prob.", ""), ("start (UTC)", "l"),
               ("galaxy ids", "l")]
     rows, cum = [], 0.0
+    first = {}
+    for s in planview.scans(plan):
+        if s.is_target and s.pointing is not None:
+            first.setdefault(s.pointing.name, str((s.extra or {}).get("start_utc") or ""))
     for i, p in enumerate(planview.targets(plan)):
         cum += p.probability
         ids = " ".join(map(str, p.galaxies.get("id", [])))
-        start = str((p.extra or {}).get("start_utc") or "")[:19]
+        start = first.get(p.name, "")[:19]
         rows.append([(str(i + 1), i + 1, ""), (p.name, None, "l"), (*_num(p.ra_deg, ".5f"), ""),
                      (*_num(p.dec_deg, "+.5f"), ""), (*_num(p.exposure_s, ".0f"), ""),
                      (str(p.n_galaxies), p.n_galaxies, ""), (*_num(p.probability, ".3e"), ""),
@@ -204,7 +209,7 @@ def _scans_table(tid, plan):
               ("galaxies", ""), ("probability", "")]
     rows, classes = [], []
     for s in planview.scans(plan):
-        e = s.pointing.extra or {}
+        e = s.extra or {}
         rows.append([(str(s.number), s.number, ""), (s.name, None, "l"), (s.kind, None, "l"),
                      (*_num(s.ra_deg, ".5f"), ""), (*_num(s.dec_deg, "+.5f"), ""),
                      (str(e.get("start_utc") or "")[:19], None, "l"),

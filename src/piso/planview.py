@@ -1,13 +1,15 @@
 """What the figures and the HTML report read from a plan: one adapter, one place to change.
 
-A :class:`~piso.plan.Plan` read from disk lists its scans as pointings in
-observing order; calibrator scans carry ``extra['kind']`` (``'flux'``,
-``'phase'``, ...), target scans have no kind (or ``'target'``), and scheduled
-plans add ``start_utc``/``stop_utc``, az/el, slews and waits to ``extra``.
-:func:`scans` turns that into :class:`Scan` records with plain floats (NaN
-when a value is absent), so the plotting code never looks at ``extra`` keys.
-When the plan file contract changes (a separate scans table), only this module
-follows.
+Two layouts of :class:`~piso.plan.Plan` are understood:
+
+* plan files v2: ``plan.pointings`` are the target pointings and
+  ``plan.timeline()`` the scans in observing order (kind, times, az/el,
+  slews, waits, set-up; a long pointing may be split into parts);
+* version 1: ``plan.pointings`` are the scans, calibrators marked by
+  ``extra['kind']`` and times, az/el and slews in ``extra``.
+
+:func:`scans` turns either into :class:`Scan` records with plain floats (NaN
+when a value is absent), so the plotting code never looks at field names.
 """
 
 from __future__ import annotations
@@ -83,7 +85,11 @@ class Scan:
     az_end_deg: float
     lst_start_h: float
     pointing: object = None
-    """The underlying :class:`~piso.plan.Pointing`."""
+    """The target :class:`~piso.plan.Pointing` of a target scan (None for a calibrator)."""
+    completes: bool = True
+    """A target scan that is the last part of its pointing (it carries the pointing's probability)."""
+    extra: dict = None
+    """Further values (calibrator details, ``start_utc``/``stop_utc`` text)."""
 
     @property
     def is_target(self):
@@ -112,26 +118,55 @@ def block_edges(plan):
 def scans(plan):
     """The plan's scans as :class:`Scan` records, in observing order."""
     start, _ = block_edges(plan)
+
+    def seconds(text):
+        t = _time(text)
+        return float((t - start).sec) if (t is not None and start is not None) else float("nan")
+
     out = []
-    for i, p in enumerate(plan.pointings):
+    timeline = getattr(plan, "timeline", None)
+    if callable(timeline):  # plan files v2
+        by_name = {p.name: p for p in plan.pointings}
+        for i, s in enumerate(timeline()):
+            kind = str(s.kind or TARGET).lower()
+            e = dict(getattr(s, "extra", None) or {})
+            e.update(start_utc=s.start_utc, stop_utc=s.stop_utc)
+            s0 = seconds(s.start_utc)
+            s1 = seconds(s.stop_utc)
+            out.append(Scan(
+                number=i + 1, name=str(s.name), kind=kind, ra_deg=float(s.ra_deg), dec_deg=float(s.dec_deg),
+                exposure_s=float(s.exposure_s), probability=float(s.probability or 0.0),
+                n_galaxies=int(s.n_galaxies or 0), start_s=s0,
+                stop_s=s1 if np.isfinite(s1) else s0 + float(s.exposure_s),
+                slew_deg=_f(s.slew_deg), slew_s=_f(s.slew_s), wait_s=_f(s.wait_s), setup_s=_f(s.setup_s),
+                el_start_deg=_f(s.el_start_deg), el_end_deg=_f(s.el_end_deg), az_start_deg=_f(s.az_start_deg),
+                az_end_deg=_f(s.az_end_deg), lst_start_h=_f(s.lst_start),
+                pointing=by_name.get(s.pointing or s.name) if kind == TARGET else None,
+                completes=kind == TARGET and int(s.part or 1) >= int(s.n_parts or 1), extra=e))
+        return out
+    for i, p in enumerate(plan.pointings):  # version 1: one pointing per scan
         e = p.extra or {}
-        t0, t1 = _time(e.get("start_utc")), _time(e.get("stop_utc"))
-        s0 = float((t0 - start).sec) if (t0 is not None and start is not None) else float("nan")
-        s1 = float((t1 - start).sec) if (t1 is not None and start is not None) else s0 + p.exposure_s
+        kind = kind_of(p)
+        s0 = seconds(e.get("start_utc"))
+        s1 = seconds(e.get("stop_utc"))
         out.append(Scan(
-            number=i + 1, name=str(p.name), kind=kind_of(p), ra_deg=float(p.ra_deg),
+            number=i + 1, name=str(p.name), kind=kind, ra_deg=float(p.ra_deg),
             dec_deg=float(p.dec_deg), exposure_s=float(p.exposure_s),
             probability=float(p.probability), n_galaxies=int(p.n_galaxies),
-            start_s=s0, stop_s=s1, slew_deg=_f(e.get("slew_deg")), slew_s=_f(e.get("slew_s")),
+            start_s=s0, stop_s=s1 if np.isfinite(s1) else s0 + p.exposure_s,
+            slew_deg=_f(e.get("slew_deg")), slew_s=_f(e.get("slew_s")),
             wait_s=_f(e.get("wait_s")), setup_s=_f(e.get("overhead_s", e.get("setup_s"))),
             el_start_deg=_f(e.get("el_start_deg")), el_end_deg=_f(e.get("el_end_deg")),
             az_start_deg=_f(e.get("az_start_deg")), az_end_deg=_f(e.get("az_end_deg")),
-            lst_start_h=_f(e.get("lst_start_h")), pointing=p))
+            lst_start_h=_f(e.get("lst_start_h", e.get("lst_start"))),
+            pointing=p if kind == TARGET else None, completes=kind == TARGET, extra=dict(e)))
     return out
 
 
 def targets(plan):
     """Target pointings (no calibrators), in observing order."""
+    if callable(getattr(plan, "timeline", None)):
+        return list(plan.pointings)
     return [p for p in plan.pointings if not is_calibrator(p)]
 
 
@@ -139,11 +174,14 @@ def calibrators(plan):
     """One dict per calibrator used: name, kind, ra_deg, dec_deg, n_scans, and what the summary says."""
     chosen = {c.get("name"): dict(c) for c in ((plan.summary or {}).get("calibrators") or {}).get("chosen", [])}
     seen = {}
-    for p in plan.pointings:
-        if not is_calibrator(p):
+    for s in scans(plan):
+        if s.is_target:
             continue
-        c = seen.setdefault(p.name, {**chosen.get(p.name, {}), "name": p.name, "kind": kind_of(p),
-                                     "ra_deg": float(p.ra_deg), "dec_deg": float(p.dec_deg),
+        e = s.extra or {}
+        c = seen.setdefault(s.name, {"flux_jy": e.get("calibrator_flux_jy"), "code": e.get("calibrator_code"),
+                                     "catalog": e.get("calibrator_catalog"),
+                                     "aliases": e.get("calibrator_aliases"), **chosen.get(s.name, {}),
+                                     "name": s.name, "kind": s.kind, "ra_deg": s.ra_deg, "dec_deg": s.dec_deg,
                                      "n_scans": 0})
         c["n_scans"] += 1
     for name, c in chosen.items():  # listed but never scanned

@@ -129,53 +129,24 @@ def _finite_float(value):
 
 
 def slew_steps_deg(plan):
-    """Slew into each pointing (deg), in observing order.
+    """Slew into each scan (deg on the sky), in observing order.
 
-    ``extra['slew_deg']`` where the scheduler set it; otherwise the great-circle
-    distance from the previous pointing (0 for the first).
+    The scan's ``slew_deg`` where the scheduler set it; otherwise the
+    great-circle distance from the previous scan (0 for the first).
 
     Returns
     -------
-    numpy.ndarray, shape ``(n,)``
+    numpy.ndarray, shape ``(n_scans,)``
     """
-    pts = plan.pointings
-    out = np.zeros(len(pts))
-    for i, p in enumerate(pts):
-        given = _finite_float(p.extra.get("slew_deg")) if p.extra else None
-        if given is not None:
-            out[i] = given
+    scans = planview.scans(plan)
+    out = np.zeros(len(scans))
+    for i, s in enumerate(scans):
+        if np.isfinite(s.slew_deg):
+            out[i] = s.slew_deg
         elif i > 0:
-            q = pts[i - 1]
-            out[i] = great_circle_deg(q.ra_deg, q.dec_deg, p.ra_deg, p.dec_deg)
+            q = scans[i - 1]
+            out[i] = great_circle_deg(q.ra_deg, q.dec_deg, s.ra_deg, s.dec_deg)
     return out
-
-
-def _cumulative_probability(plan):
-    """(galaxies observed, cumulative probability), starting at (0, 0).
-
-    Galaxies in observing order (pointing by pointing, as stored within one);
-    each pointing's galaxies are scaled to add up to its ``probability`` so the
-    curve ends at the plan's total. A pointing with probability but no galaxy
-    list adds a vertical step.
-    """
-    x, y = [0.0], [0.0]
-    n, total = 0, 0.0
-    for p in plan.pointings:
-        gp = np.asarray(p.galaxies.get("probability", []), dtype=float) if p.galaxies else np.array([])
-        gp = np.nan_to_num(gp)
-        s = float(gp.sum())
-        if gp.size and s > 0:
-            steps = total + np.cumsum(gp) * (float(p.probability) / s)
-            x.extend(n + np.arange(1, gp.size + 1, dtype=float))
-            y.extend(steps)
-            n += gp.size
-        else:
-            n += gp.size
-            x.append(float(n))
-            y.append(total + float(p.probability))
-        total += float(p.probability)
-        y[-1] = total  # no round-off drift from the galaxy sums
-    return np.asarray(x), np.asarray(y)
 
 
 def _event_name(plan, loc):
@@ -706,7 +677,7 @@ def _draw_plan(ax, plan, radius_arcmin, style, show_galaxies, numbers=False, cal
     ra = np.array([s.ra_deg for s in scans], dtype=float)
     dec = np.array([s.dec_deg for s in scans], dtype=float)
     is_t = np.array([s.is_target for s in scans])
-    tgt = [s.pointing for s in scans if s.is_target]
+    tgt = planview.targets(plan)
     if show_galaxies and tgt:
         gra = np.concatenate([np.asarray(p.galaxies.get("ra_deg", []), float) for p in tgt])
         gdec = np.concatenate([np.asarray(p.galaxies.get("dec_deg", []), float) for p in tgt])
@@ -865,7 +836,7 @@ def _legend_handles(plans, radii, loc, styles, levels):
         name = method_label(plan)
         tg = planview.targets(plan)
         n = len(tg)
-        kinds |= {planview.kind_of(p) for p in plan.pointings if planview.is_calibrator(p)}
+        kinds |= {sc.kind for sc in planview.scans(plan) if not sc.is_target}
         slew = float(slew_steps_deg(plan).sum())
         handles.append(Line2D([], [], color=st["path"], ls=st["path_ls"], lw=1.1, marker=r"$\rightarrow$",
                               ms=8, label=f"{name}: {n} targets, slew {slew:,.1f}°, P = {plan.probability:.3f}"))
@@ -1017,7 +988,7 @@ def plot_sky(plan, localization=None, *, other=None, ax=None, radius_arcmin=None
     sub = []
     if loc is not None:
         sub.append(f"90 % area {float(loc.area(0.9).value):,.0f} deg²")
-    ncal = sum(1 for p in plan.pointings if planview.is_calibrator(p))
+    ncal = sum(1 for sc in planview.scans(plan) if not sc.is_target)
     sub.append(f"{len(planview.targets(plan))} targets + {ncal} calibrator scans, "
                f"slew {float(slew_steps_deg(plan).sum()):,.1f}°, P = {plan.probability:.3f}")
     if view[0] == "zoom" and not user_axes:
@@ -1052,7 +1023,7 @@ def _elapsed_h(plan):
     total, clock = 0.0, 0.0
     for s in planview.scans(plan):
         clock = s.stop_s if np.isfinite(s.stop_s) else clock + s.exposure_s
-        if s.is_target:
+        if s.is_target and s.completes:
             total += s.probability
             t.append(clock / 3600.0)
             p.append(total)
@@ -1245,7 +1216,7 @@ def plot_timeline(plans, *, axes=None):
             ax.axvline(x(e), color="black", lw=1.2, zorder=4, gid="block-edge")
         used = max(s.stop_s for s in timed)
         last = max(edges[-1], used)
-        if used < 0.6 * last:  # a short plan in a long block: show the scans, point to the end
+        if used < 0.25 * last:  # a short plan in a long block: show the scans, point to the end
             last = used * 1.08
             ax.annotate(f"block ends {_clock(x(edges[-1]))} UTC →", xy=(1.0, 0.97), xycoords="axes fraction",
                         ha="right", va="top", fontsize=8, gid="block-end-note")
@@ -1271,8 +1242,9 @@ def plot_timeline(plans, *, axes=None):
             top.set_xlabel("LST (hh:mm)", fontsize=8)
             top.tick_params(labelsize=7)
         ax.tick_params(labelsize=7)
-        n_t = sum(s.is_target for s in scans)
-        ax.set_title(f"{head}: {n_t} targets, {len(scans) - n_t} calibrator scans; block "
+        n_t = len(planview.targets(plan))
+        n_c = sum(not s.is_target for s in scans)
+        ax.set_title(f"{head}: {n_t} targets, {n_c} calibrator scans; block "
                      f"{start.isot[:16]} to {end.isot[11:16] if end is not None else '?'} UTC",
                      fontsize=9, loc="left", pad=22 if lst else 6)
     handles = [Line2D([], [], color=_KIND_COLORS[k], lw=3.5, label="target scan" if k == "target"
