@@ -1123,12 +1123,18 @@ SIDEREAL_RATE = 1.002737909350795
 
 
 def _epoch_label(plan):
+    """'epoch 2 (+14 d)'-like label from the summary's ``epoch`` ({index, label}, a number or text), or ''."""
     s = plan.summary or {}
-    for key in ("epoch_label", "epoch"):
-        if s.get(key) not in (None, ""):
-            v = s[key]
-            return f"epoch {v}" if isinstance(v, (int, float)) else str(v)
-    return ""
+    v = s.get("epoch", s.get("epoch_label"))
+    if isinstance(v, dict):
+        index, label = v.get("index"), v.get("label")
+        if index in (None, "") and not label:
+            return ""
+        return " ".join(x for x in (f"epoch {index}" if index not in (None, "") else "",
+                                    f"({label})" if label else "") if x)
+    if v in (None, ""):
+        return ""
+    return f"epoch {v}" if isinstance(v, (int, float)) else str(v)
 
 
 def _clock(h):
