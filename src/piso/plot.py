@@ -150,11 +150,20 @@ def slew_steps_deg(plan):
 
 
 def _event_name(plan, loc):
+    import re
+
     summary = plan.summary or {}
+    sky = summary.get("skymap")
     for key in ("event", "superevent", "objid"):
         if summary.get(key):
-            return str(summary[key])
-    sky = summary.get("skymap")
+            name = str(summary[key])
+            if re.fullmatch(r"G\d+", name) and isinstance(sky, str):  # a G-number: add the superevent
+                base = re.sub(r"[_.-]?(bayestar|lalinference|skymap|bilby|pe_|multiorder).*$", "",
+                              Path(sky).name, flags=re.I)
+                m = re.fullmatch(r"((?:M?S|GW)\d{6}[a-z]{0,3})(?:[_.,-].*)?", base)
+                if m:
+                    return f"{m.group(1)} ({name})"
+            return name
     if not (isinstance(sky, str) and sky) and loc is not None and loc.path != "<in memory>":
         sky = loc.path
     stem = None
@@ -509,7 +518,9 @@ def _draw_map(ax, loc, levels=CONTOUR_LEVELS, label_contours=True):
                             linestyles=styles.get(round(level, 2), "-."), zorder=2)
             cs.set_gid(f"credible-{level * 100:.0f}")
             if label_contours:
-                ax.clabel(cs, fmt={level: f"{level:.0%}"}, fontsize=7, inline=True, inline_spacing=2)
+                for t in ax.clabel(cs, fmt={level: f"{level:.0%}"}, fontsize=7.5, inline=True, inline_spacing=2):
+                    t.set_bbox({"boxstyle": "round,pad=0.1", "fc": "white", "ec": "none", "alpha": 0.75})
+                    t.set_zorder(8)
     return im
 
 
