@@ -133,16 +133,20 @@ def scans(plan):
             e.update(start_utc=s.start_utc, stop_utc=s.stop_utc)
             s0 = seconds(s.start_utc)
             s1 = seconds(s.stop_utc)
+            pointing = by_name.get(s.pointing or s.name) if kind == TARGET else None
+            completes = kind == TARGET and int(s.part or 1) >= int(s.n_parts or 1)
+            # the pointing's probability and galaxies on its last part (as the file contract says)
+            prob = (pointing.probability if completes else 0.0) if pointing is not None else float(s.probability or 0)
+            n_gal = (pointing.n_galaxies if completes else 0) if pointing is not None else int(s.n_galaxies or 0)
             out.append(Scan(
                 number=i + 1, name=str(s.name), kind=kind, ra_deg=float(s.ra_deg), dec_deg=float(s.dec_deg),
-                exposure_s=float(s.exposure_s), probability=float(s.probability or 0.0),
-                n_galaxies=int(s.n_galaxies or 0), start_s=s0,
+                exposure_s=float(s.exposure_s), probability=float(prob),
+                n_galaxies=int(n_gal), start_s=s0,
                 stop_s=s1 if np.isfinite(s1) else s0 + float(s.exposure_s),
                 slew_deg=_f(s.slew_deg), slew_s=_f(s.slew_s), wait_s=_f(s.wait_s), setup_s=_f(s.setup_s),
                 el_start_deg=_f(s.el_start_deg), el_end_deg=_f(s.el_end_deg), az_start_deg=_f(s.az_start_deg),
                 az_end_deg=_f(s.az_end_deg), lst_start_h=_f(s.lst_start),
-                pointing=by_name.get(s.pointing or s.name) if kind == TARGET else None,
-                completes=kind == TARGET and int(s.part or 1) >= int(s.n_parts or 1), extra=e))
+                pointing=pointing, completes=completes, extra=e))
         return out
     for i, p in enumerate(plan.pointings):  # version 1: one pointing per scan
         e = p.extra or {}

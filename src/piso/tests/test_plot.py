@@ -125,7 +125,9 @@ def make_plan(loc, n, *, method="piso", order="nearest", seed=0, radius=RADIUS_A
         summary.update(start_utc=START, time_budget_s=27000.0, slew_in_budget=True)
     path = (tmp_path or _tmp()) / f"plan-{method}-{n}-{seed}-{int(calibrators)}-{np.random.randint(1e9)}.json"
     path.write_text(json.dumps({"summary": summary, "pointings": rows}, default=float))
-    return Plan.read(path)
+    plan = Plan.read(path)
+    plan.test_rows, plan.test_path = rows, path  # what was written, for independent checks
+    return plan
 
 
 def _tmp():
@@ -407,8 +409,8 @@ def test_cumulative_against_block_time_and_pointings(gw170817, tmp_path):
         (ln_,) = [ln for ln in ax_n.get_lines() if ln.get_gid() == "cumulative-probability"
                   and ln.get_color() == color]
         (ls,) = [ln for ln in ax_s.get_lines() if ln.get_gid() == "cumulative-slew" and ln.get_color() == color]
-        targets = [p for p in plan.pointings if p.extra.get("kind") in (None, "target")]
-        last_stop = Time(targets[-1].extra["stop_utc"])
+        targets = [r for r in plan.test_rows if r["kind"] == "target"]
+        last_stop = Time(targets[-1]["stop_utc"])
         assert lt.get_xdata()[-1] == pytest.approx((last_stop - Time(START)).sec / 3600, abs=1e-6)
         assert lt.get_ydata()[-1] == pytest.approx(plan.probability, rel=1e-12)
         assert np.all(np.diff(lt.get_xdata()) >= 0) and np.all(np.diff(lt.get_ydata()) >= 0)
@@ -443,11 +445,11 @@ def test_timeline_scans_at_their_utc_and_lst(gw170817, tmp_path):
     assert len(lines) == len(scans)
     day0 = Time(START[:10] + "T00:00:00")
     kinds = {"target": "tab:blue", "flux": "goldenrod", "phase": "tab:green"}
-    for ln, p in zip(lines, plan.pointings):
-        t0, t1 = Time(p.extra["start_utc"]), Time(p.extra["stop_utc"])
+    for ln, p in zip(lines, plan.test_rows):
+        t0, t1 = Time(p["start_utc"]), Time(p["stop_utc"])
         np.testing.assert_allclose(ln.get_xdata(), [(t0 - day0).sec / 3600, (t1 - day0).sec / 3600], atol=1e-6)
-        np.testing.assert_allclose(ln.get_ydata(), [p.extra["el_start_deg"], p.extra["el_end_deg"]])
-        assert ln.get_color() == kinds[p.extra["kind"]]
+        np.testing.assert_allclose(ln.get_ydata(), [p["el_start_deg"], p["el_end_deg"]])
+        assert ln.get_color() == kinds[p["kind"]]
     (lim,) = _gid(ax.get_lines(), "elevation-limit")
     assert lim.get_ydata()[0] == pytest.approx(get_telescope("vla").elevation_limit.to_value(u.deg))
     edges = sorted(ln.get_xdata()[0] for ln in _gid(ax.get_lines(), "block-edge"))
@@ -457,8 +459,8 @@ def test_timeline_scans_at_their_utc_and_lst(gw170817, tmp_path):
     # the LST axis agrees with astropy's mean sidereal time at the VLA at every scan start
     (top,) = [c for c in ax.child_axes if hasattr(c, "_functions")]
     fwd = top._functions[0]
-    for p in plan.pointings:
-        t0 = Time(p.extra["start_utc"])
+    for p in plan.test_rows:
+        t0 = Time(p["start_utc"])
         lst = t0.sidereal_time("mean", longitude=VLA.lon).hour
         assert (float(fwd((t0 - day0).sec / 3600)) - lst + 12) % 24 - 12 == pytest.approx(0, abs=2e-3)
     plot.save(fig, tmp_path / "timeline.png")
@@ -522,9 +524,8 @@ def test_plot_cli_options(tmp_path, skymaps):
     small = skymaps / "S230518hbayestar.multiorder.fits"  # quick to read
     loc = Localization.read(small)
     plan = make_plan(loc, 6, calibrators=True, tmp_path=tmp_path, skymap=str(small))
-    c_ra, c_dec = plan.pointings[3].ra_deg, plan.pointings[3].dec_deg
-    src = tmp_path / "plan.json"
-    src.write_text(json.dumps({"summary": plan.summary, "pointings": [p.to_dict() for p in plan.pointings]}))
+    c_ra, c_dec = plan.test_rows[3]["ra_deg"], plan.test_rows[3]["dec_deg"]
+    src = plan.test_path
     out = {k: tmp_path / f"{k}.png" for k in ("sky", "cum", "time")}
     assert main(["plot", str(src), "--sky", str(out["sky"]), "--cumulative", str(out["cum"]), "--timeline",
                  str(out["time"]), "--zoom-radius", "2deg", "--center", f"{c_ra} {c_dec}", "--contour", "50", "90",
