@@ -118,16 +118,31 @@ def block_edges(plan):
 def scans(plan):
     """The plan's scans as :class:`Scan` records, in observing order."""
     start, _ = block_edges(plan)
+    timeline = getattr(plan, "timeline", None)
+    raw = timeline() if callable(timeline) else plan.pointings
+    texts = []
+    for r in raw:
+        e = getattr(r, "extra", None) or {}
+        texts += [getattr(r, "start_utc", None) or e.get("start_utc") or "",
+                  getattr(r, "stop_utc", None) or e.get("stop_utc") or ""]
+    known = {}
+    good = [t for t in texts if t and isinstance(t, str)]
+    if start is not None and good:  # parse all times at once (one Time per scan is slow)
+        from astropy.time import Time
+
+        try:
+            dt = (Time(sorted(set(good)), scale="utc") - start).sec
+            known = dict(zip(sorted(set(good)), np.atleast_1d(dt).astype(float)))
+        except ValueError:
+            known = {}
 
     def seconds(text):
-        t = _time(text)
-        return float((t - start).sec) if (t is not None and start is not None) else float("nan")
+        return known.get(text, float("nan")) if text else float("nan")
 
     out = []
-    timeline = getattr(plan, "timeline", None)
     if callable(timeline):  # plan files v2
         by_name = {p.name: p for p in plan.pointings}
-        for i, s in enumerate(timeline()):
+        for i, s in enumerate(raw):
             kind = str(s.kind or TARGET).lower()
             e = dict(getattr(s, "extra", None) or {})
             e.update(start_utc=s.start_utc, stop_utc=s.stop_utc)
@@ -148,7 +163,7 @@ def scans(plan):
                 az_end_deg=_f(s.az_end_deg), lst_start_h=_f(s.lst_start),
                 pointing=pointing, completes=completes, extra=e))
         return out
-    for i, p in enumerate(plan.pointings):  # version 1: one pointing per scan
+    for i, p in enumerate(raw):  # version 1: one pointing per scan
         e = p.extra or {}
         kind = kind_of(p)
         s0 = seconds(e.get("start_utc"))
