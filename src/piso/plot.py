@@ -198,6 +198,8 @@ def _summary_radius(plan):
 
 
 def _beam_radius_arcmin(plan, radius_arcmin, what="plan"):
+    if hasattr(radius_arcmin, "to_value"):
+        radius_arcmin = radius_arcmin.to_value("arcmin")
     if radius_arcmin is not None:
         r = _finite_float(radius_arcmin)
     else:
@@ -302,6 +304,11 @@ def _region_points(loc, level=0.9):
 
 
 def _check_zoom(zoom):
+    if hasattr(zoom, "to_value"):  # an astropy angle
+        try:
+            zoom = float(zoom.to_value("deg"))
+        except Exception:
+            raise PisoError(f"zoom radius must be an angle, not {zoom!r}") from None
     if isinstance(zoom, str):
         z = zoom.strip().lower()
         if z in ("auto", "zoom", "allsky", "all-sky", "mollweide"):
@@ -316,6 +323,8 @@ def _check_zoom(zoom):
 def _check_center(center):
     if center is None:
         return None
+    if hasattr(center, "ra") and hasattr(center, "dec"):  # a SkyCoord
+        return float(center.icrs.ra.deg), float(center.icrs.dec.deg)
     if isinstance(center, str):
         from astropy.coordinates import SkyCoord
 
@@ -887,16 +896,16 @@ def plot_sky(plan, localization=None, *, other=None, ax=None, radius_arcmin=None
     ax : ligo.skymap astro axes, optional
         Draw into these ('astro zoom', 'astro hours mollweide', ...) instead of a
         new figure; ``zoom``, ``center`` and ``overview`` are then ignored.
-    radius_arcmin : float, optional
+    radius_arcmin : float or astropy angle, optional
         Beam radius to draw; default ``summary['beam_cut_radius_arcmin']``.
-    zoom : 'auto', 'zoom', 'allsky' or float
+    zoom : 'auto', 'zoom', 'allsky', float (deg) or astropy angle
         'auto' zooms ('astro zoom', gnomonic) on the *target* pointings
         (calibrators do not widen the view; those outside it are drawn as
         labelled arrows at the edge and in the whole-sky panel) unless the
         targets need a radius of :data:`ALLSKY_DEG` or more, then it draws the
         whole sky (Mollweide); 'zoom' always zooms; a number is the zoom
         radius in deg.
-    center : (ra, dec) in deg or str, optional
+    center : SkyCoord, (ra, dec) in deg or angles, or str, optional
         Centre of the zoom (default: the middle of the targets).
     contours : sequence of float
         Credible levels to outline and label (fractions or per cent).

@@ -384,6 +384,16 @@ def test_zoom_radius_centre_and_bad_arguments(gw170817):
     ax = _axes(plot.plot_sky(plan, gw170817, zoom=2.0, center="13h09m48s -23d22m53s"))
     assert plot.view_radius_deg(ax) == pytest.approx(2.0, rel=0.02)
     np.testing.assert_allclose(ax.wcs.wcs.crval, [197.45, -23.3814], atol=1e-3)
+    # astropy angles at the boundary
+    ax = _axes(plot.plot_sky(plan, gw170817, zoom=90 * u.arcmin, center=SkyCoord(197.45 * u.deg, -23.38 * u.deg),
+                             radius_arcmin=0.2 * u.deg))
+    assert plot.view_radius_deg(ax) == pytest.approx(1.5, rel=0.02)
+    beam = _beams(ax)[0]
+    verts = ax.get_transform("world").inverted().transform(beam.get_transform().transform(beam.get_path().vertices))
+    p0 = planview.targets(plan)[0]
+    np.testing.assert_allclose(great_circle_deg(p0.ra_deg, p0.dec_deg, verts[:, 0], verts[:, 1]), 0.2, rtol=1e-6)
+    with pytest.raises(PisoError, match="angle"):
+        plot.plot_sky(plan, gw170817, zoom=3 * u.s)
 
 
 def test_sky_reads_map_named_in_summary_and_radius_argument(skymaps, tmp_path):
