@@ -44,6 +44,8 @@ def run(args):
         raise PisoError(f"{out}: the report is an .html file")
     if out.exists() and not args.force:
         raise PisoError(f"{out} exists; use --force to overwrite")
+    if not out.resolve().parent.is_dir():
+        raise PisoError(f"folder {out.parent} does not exist (for {out})")
     if not 10 <= args.dpi <= 600:
         raise PisoError(f"--dpi must be between 10 and 600, not {args.dpi}")
     plans = [Plan.read(p) for p in args.plan]

@@ -69,6 +69,13 @@ def run(args):
         raise PisoError("nothing to draw: give --sky FILE, --cumulative FILE and/or --timeline FILE")
     if not 10 <= args.dpi <= 1200:
         raise PisoError(f"--dpi must be between 10 and 1200, not {args.dpi}")
+    from pathlib import Path
+
+    for out in (args.sky, args.cumulative, args.timeline):  # refuse before any drawing
+        if out and Path(out).exists() and not args.force:
+            raise PisoError(f"{out} exists; use --force to overwrite")
+        if out and not Path(out).resolve().parent.is_dir():
+            raise PisoError(f"folder {Path(out).parent} does not exist (for {out})")
     plans = [Plan.read(p) for p in args.plan]
     other = Plan.read(args.compare) if args.compare else None
     everything = plans + ([other] if other else [])
