@@ -132,7 +132,7 @@ def _summary_rows(plan):
     tg = planview.targets(plan)
     rows = [("event", s.get("event", "")),
             ("method", s.get("method", "")),
-            ("telescope / band", f"{s.get('telescope', '')} {s.get('band', '')}"
+            ("telescope / band", f"{_telescope(s.get('telescope', ''))} {s.get('band', '')}"
              + (f" ({st['frequency_ghz']:.3g} GHz)" if isinstance(st.get("frequency_ghz"), (int, float)) else "")),
             ("beam", f"{st.get('beam', '')}; cut at {st.get('beam_cutoff', float('nan')):.0%} power, radius "
              f"{st.get('beam_cut_radius_arcmin', float('nan')):.2f}′" if st.get("beam") else "")]
@@ -161,6 +161,12 @@ def _summary_rows(plan):
     if s.get("piso_version"):
         rows.append(("piso", s["piso_version"]))
     return [(k, v) for k, v in rows if v not in ("", None)]
+
+
+def _telescope(name):
+    from .plot import telescope_name
+
+    return telescope_name(name) if name else ""
 
 
 def _kv_table(rows):

@@ -182,9 +182,17 @@ def _event_name(plan, loc):
     return objid or stem or "GW event"
 
 
+TELESCOPE_NAMES = {"vla": "VLA", "meerkat": "MeerKAT", "atca": "ATCA", "ugmrt": "uGMRT", "gmrt": "GMRT"}
+
+
+def telescope_name(name):
+    """Display name of a telescope ('vla' -> 'VLA'); other names as given."""
+    return TELESCOPE_NAMES.get(str(name).lower(), str(name))
+
+
 def _instrument(plan):
     s = plan.summary or {}
-    parts = [str(s["telescope"])] if s.get("telescope") else []
+    parts = [telescope_name(s["telescope"])] if s.get("telescope") else []
     band = str(s.get("band") or "")
     if band:
         parts.append(band if "band" in band.lower() or "hz" in band.lower() else f"{band} band")

@@ -246,7 +246,7 @@ def test_zoom_fits_the_targets_not_the_calibrators(gw170817, tmp_path):
     assert "mollweide" in over.name and _gid(over.get_lines(), "zoom-outline")
     assert FLUX_CAL[0] in [t.get_text() for t in over.texts]
     title = ax.get_title()
-    assert "PISO" in title and "vla" in title.lower() and f"{len(planview.targets(plan))} targets" in title
+    assert "PISO" in title and "VLA S band" in title and f"{len(planview.targets(plan))} targets" in title
     out = plot.save(fig, tmp_path / "sky.png")
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
