@@ -52,6 +52,7 @@ tr.flux td{background:#fff7d6}tr.phase td{background:#e9f7e9}tr.calibrator td{ba
 .scroll{max-height:34em;overflow:auto;border:1px solid #ddd;display:inline-block;max-width:100%}
 figure{margin:.6em 0}figure img{max-width:100%;height:auto;border:1px solid #eee}
 figcaption{font-size:.85em;color:#555}
+pre{background:#f6f6f6;padding:.6em;border:1px solid #ddd;font-size:.85em}
 ul.warn li{color:#8a4b00}ul.unv li{color:#444}code{font-size:.9em}
 """
 
@@ -169,6 +170,33 @@ def _telescope(name):
     return telescope_name(name) if name else ""
 
 
+def _paste_text(plans, other):
+    """A few plain lines a team can paste into its alert channel."""
+    from . import plot
+
+    lines = []
+    for plan in plans:
+        s = plan.summary or {}
+        start, end = planview.block_edges(plan)
+        tg = planview.targets(plan)
+        head = f"{plot._event_name(plan, None)} — {plot._instrument(plan)} — {plot.method_label(plan)}"
+        if plot._epoch_label(plan):
+            head += f" ({plot._epoch_label(plan)})"
+        lines.append(head)
+        if start is not None:
+            lines.append(f"  block {start.isot[:16]} to {end.isot[:16] if end is not None else '?'} UTC")
+        ncal = sum(not x.is_target for x in planview.scans(plan))
+        lines.append(f"  {len(tg)} pointings ({plan.n_galaxies} galaxies), {ncal} calibrator scans, "
+                     f"probability {plan.probability:.3f}"
+                     + (f", slew {s['total_slew_deg']:.0f} deg" if "total_slew_deg" in s else ""))
+        if tg:
+            lines.append(f"  first target {tg[0].name} at RA {tg[0].ra_deg:.4f} Dec {tg[0].dec_deg:+.4f} deg")
+    if other is not None:
+        lines.append(f"  ({plot.method_label(other)} for comparison: {len(planview.targets(other))} pointings, "
+                     f"probability {other.probability:.3f})")
+    return "\n".join(lines)
+
+
 def _kv_table(rows):
     body = "".join(f"<tr><td>{_e(k)}</td><td>{_e(v)}</td></tr>" for k, v in rows)
     return f'<table class="kv">{body}</table>'
@@ -281,6 +309,8 @@ def html_report(plans, *, other=None, localization=None, exports=(), report_dir=
     parts.append(f'<p class="sub">piso plan report{" · block starts " + start.isot[:16] + " UTC" if start else ""}'
                  f' · {len(plans)} plan{"s" if len(plans) > 1 else ""}'
                  + (f" · compared with {plot.method_label(other)}" if other is not None else "") + "</p>")
+    parts.append('<h2 id="paste">For the alert channel</h2>')
+    parts.append(f'<pre id="paste-text">{_e(_paste_text(plans, other))}</pre>')
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         for k, plan in enumerate(plans):

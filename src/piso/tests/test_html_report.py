@@ -139,6 +139,9 @@ def test_tables_are_the_plan(report):
     walk(plan.summary)
     assert tagged and all(t in text for t in tagged)
     assert "Warnings" in text and "Unverified facts" in text
+    paste = unescape(re.search(r'<pre id="paste-text">(.*?)</pre>', report["text"], re.S).group(1))
+    assert f"{len(targets)} pointings" in paste and f"first target {targets[0].name}" in paste
+    assert f"probability {plan.probability:.3f}" in paste
 
 
 def test_report_refuses_to_overwrite(report):
