@@ -956,7 +956,7 @@ def plot_sky(plan, localization=None, *, other=None, ax=None, radius_arcmin=None
             ax = _sky_axes(fig, [1.15 / W, 0.75 / H, 6.1 / W, 6.1 / H], view, "sky")
             x_right = 7.95
             if overview:
-                over = _sky_axes(fig, [x_right / W, 5.05 / H, 3.3 / W, 1.75 / H],
+                over = _sky_axes(fig, [(x_right + 0.15) / W, 5.1 / H, 2.95 / W, 1.6 / H],
                                  ("allsky", _allsky_centre(loc, _target_radec(plans)[0])), "sky-overview")
             cax = fig.add_axes([x_right / W, 0.95 / H, 3.2 / W, 0.14 / H], label="colorbar")
         else:
