@@ -57,7 +57,10 @@ def read_localization(path, explicit):
     except PisoError:
         if explicit:
             raise
-        print(f"piso: warning: cannot read the plan's sky map {path}; drawing without it (use --skymap)")
+        import sys
+
+        print(f"piso: warning: cannot read the plan's sky map {path}; drawing without it (use --skymap)",
+              file=sys.stderr)
         return None
 
 
