@@ -23,10 +23,10 @@ _NEGATIVE = re.compile(r"^-(?:\d|\.\d|inf\b|nan\b)", re.IGNORECASE)
 
 
 def _tools():
-    from . import alert, campaign, catalog, listen, plan, plot, simulate
+    from . import alert, campaign, catalog, html_report, listen, plan, plot, simulate
 
-    return {"plan": plan, "plot": plot, "catalog": catalog, "simulate": simulate, "campaign": campaign,
-            "alert": alert, "listen": listen}
+    return {"plan": plan, "plot": plot, "report": html_report, "catalog": catalog, "simulate": simulate,
+            "campaign": campaign, "alert": alert, "listen": listen}
 
 
 class _Warnings:
