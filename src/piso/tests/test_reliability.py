@@ -153,6 +153,10 @@ def test_negative_value_is_read_as_a_value_not_an_option():
     (["simulate", "--max-distance", "225", "-o", "OUT"], "--max-distance"),
     (["campaign", "DIR", "-o", "OUT"], "truth.csv"),
     (["plan", "--example", "--catalog", "DIR", "-q"], "is a folder"),
+    (["plot", "OUT/missing.ecsv", "--sky", "DIR/sky.png"], "missing.ecsv"),
+    (["report", "SRC", "-o", "OUT/x.html"], "OUT"),
+    (["alert", "OUT/missing.json"], "missing.json"),
+    (["listen", "--config", "OUT/missing.toml"], "missing.toml"),
     (["campaign", "DIR", "-o", "OUT", "--time", "-2h"], "--time"),
 ])
 def test_other_commands_one_line_and_nothing_left(tmp_path, argv, needle):
@@ -160,7 +164,9 @@ def test_other_commands_one_line_and_nothing_left(tmp_path, argv, needle):
     src.write_text("ra,dec,distance\n10,20,100\n")
     (tmp_path / "dir").mkdir()
     subs = {"SRC": src, "DIR": tmp_path / "dir", "OUT": tmp_path / "out"}
-    argv = [str(subs.get(a, a)) for a in argv]
+    argv = [str(subs.get(a, a)).replace("OUT/", f"{tmp_path / 'out'}/").replace("DIR/", f"{tmp_path / 'dir'}/")
+            for a in argv]
+    needle = needle.replace("OUT", str(tmp_path / "out"))
     one_error(*run_main(*argv)[::2], needle)
     assert not (tmp_path / "out").exists()  # a refused command leaves no state behind
 
