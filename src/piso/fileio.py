@@ -2,7 +2,7 @@
 
 * :func:`write_files` writes atomically and, without ``force``, by exclusive create
   (a second writer of the same path fails cleanly); several files are written all
-  or none, even when the run is killed between two of them.
+  or none: a run killed between two of them is completed by the next write there.
 * Temporary files are named ``.NAME.PID-TOKEN.piso-tmp`` beside their target and
   hold an ``flock`` while alive; the next write of that target removes any left by
   a killed run (:func:`clean_stale`).
@@ -63,17 +63,26 @@ def _owner_gone(path):
 
 
 def _recover(txn):
-    """Finish or undo the multi-file write recorded in ``txn`` by a killed run."""
+    """Finish the multi-file write recorded in ``txn`` by a killed run.
+
+    The record is written only once every temporary file is complete, so the write
+    is rolled forward: each file still waiting is put in place (without ``force``,
+    only where no other file has appeared meanwhile).
+    """
     try:
-        pairs = json.loads(Path(txn).read_text())["files"]
+        doc = json.loads(Path(txn).read_text())
+        pairs, force = doc["files"], bool(doc.get("force"))
     except (OSError, ValueError, KeyError, TypeError):
-        pairs = []  # killed while writing the record: nothing was linked yet
-    linked = [(Path(p), Path(t)) for p, t in pairs
-              if Path(p).exists() and Path(t).exists() and os.path.samefile(p, t)]
-    if len(linked) != len(pairs):  # some but not all in place: take them back
-        for path, _ in linked:
-            path.unlink(missing_ok=True)
-    for _, tmp in ((Path(p), Path(t)) for p, t in pairs):
+        pairs, force = [], False  # killed while writing the record: nothing was moved yet
+    for p, t in pairs:
+        path, tmp = Path(p), Path(t)
+        if not tmp.exists():
+            continue
+        if force:
+            os.replace(tmp, path)
+        elif not path.exists():
+            with contextlib.suppress(OSError):
+                os.link(tmp, path)
         tmp.unlink(missing_ok=True)
     Path(txn).unlink(missing_ok=True)
 
@@ -109,8 +118,9 @@ def clean_stale(path):
 def check_targets(paths, *, force=False):
     """Refuse before the work, not after: every path's folder exists, no path exists without ``force``.
 
-    Leftovers of a killed earlier write of these paths are removed first (so a
-    ``--method both`` killed between its two files can be rerun as it was).
+    Leftovers of killed earlier writes in these folders are dealt with first (a
+    ``--method both`` killed between its two files is completed, then refused
+    without ``force`` like any finished output).
     """
     paths = [Path(p) for p in paths]
     for path in paths:
@@ -152,7 +162,7 @@ def write_files(texts, *, force=False):
     Without ``force`` a file is created only if it does not exist at that moment
     (``os.link`` of a complete temporary file: a second writer gets a clean error,
     never a silent replacement). With several files, a run killed between two of
-    them is undone by the next write of the same paths (:func:`clean_stale`).
+    them is finished by the next write in that folder (:func:`clean_stale`).
 
     Returns
     -------
@@ -170,11 +180,11 @@ def write_files(texts, *, force=False):
     try:
         for path, data in zip(paths, texts.values()):
             tmps.append(_write_tmp(path, data))
-        if len(paths) > 1 and not force:
+        if len(paths) > 1:  # every file is complete: record them, so a kill from here is finished later
             txn = paths[0].with_name(f".{paths[0].name}{TXN_SUFFIX}")
             txn_fd = os.open(txn, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o666)
             fcntl.flock(txn_fd, fcntl.LOCK_EX)
-            record = json.dumps({"files": [[str(p), str(t)] for p, (t, _) in zip(paths, tmps)]})
+            record = json.dumps({"files": [[str(p), str(t)] for p, (t, _) in zip(paths, tmps)], "force": force})
             os.write(txn_fd, record.encode())
             os.fsync(txn_fd)
         for path, (tmp, _) in zip(paths, tmps):

@@ -429,7 +429,7 @@ def test_concurrent_plan_outputs_exclusive_create(tmp_path):
 
 
 def test_pair_is_written_whole_or_not_at_all(tmp_path):
-    """``--method both`` writes two files; a kill between them is undone by the next run."""
+    """``--method both`` writes two files; a run killed between them is completed by the next."""
     a, b = tmp_path / "plan.json", tmp_path / "plan.ranked.json"
 
     def killed_after_first_link():
@@ -445,18 +445,22 @@ def test_pair_is_written_whole_or_not_at_all(tmp_path):
     forked(killed_after_first_link)
     assert a.exists() and not b.exists()  # the state the kill left
     forked(lambda: (fileio._write_tmp(tmp_path / "other.ecsv", "x"), os.kill(os.getpid(), signal.SIGKILL)))
-    assert len(tree(tmp_path)) == 5  # a (and its temp file), the txn, b's temp file, the other's
-    fileio.check_targets([a, b])  # what piso plan does first: undo it, sweep dead writers' files
-    assert tree(tmp_path) == []
+    assert len(tree(tmp_path)) == 5  # a (and its temp file), the record, b's temp file, the other's
+    with pytest.raises(PisoError, match="exists"):  # what piso plan does first: finish, sweep, refuse
+        fileio.check_targets([a, b])
+    assert tree(tmp_path) == [a.name, b.name] and (a.read_text(), b.read_text()) == ("A", "B")
     rng = random.Random(3)
-    for _ in range(20):
-        for p in (a, b):
-            p.unlink(missing_ok=True)
-        big = "x" * 2_000_000
-        forked(lambda: fileio.write_files({a: big, b: big}), kill_after=rng.uniform(0, 0.05))
-        fileio.check_targets([a, b], force=True)
-        assert a.exists() == b.exists(), tree(tmp_path)
-        assert set(tree(tmp_path)) <= {a.name, b.name}
+    for k in range(20):
+        force = bool(k % 2)
+        if not force:
+            for p in (a, b):
+                p.unlink(missing_ok=True)
+        big = str(k) * 2_000_000
+        forked(lambda: fileio.write_files({a: big, b: big}, force=force), kill_after=rng.uniform(0, 0.05))
+        fileio.clean_stale(a)
+        assert set(tree(tmp_path)) <= {a.name, b.name}, tree(tmp_path)
+        new = [p.exists() and p.read_text() == big for p in (a, b)]
+        assert new[0] == new[1], (k, new)  # both files are this run's, or neither
 
 
 # ------------------------------------------------------------------ the campaign
