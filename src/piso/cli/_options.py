@@ -66,10 +66,11 @@ def check_args(args):
             raise PisoError(f"--cap must be longer than 0 s, got {cap:g}")
         if isinstance(shortest, u.Quantity) and cap < shortest:
             raise PisoError(f"--cap {cap.to(u.min):g} is shorter than --min-exposure {shortest.to(u.min):g}")
-    for name in ("chunk_rows", "max_rows", "workers", "n"):
+    for name, low in (("chunk_rows", 1), ("max_rows", 1), ("workers", 0 if _get(args, "tool") == "campaign" else 1),
+                      ("n", 1)):
         value = _get(args, name)
-        if isinstance(value, int) and not isinstance(value, bool) and value < 1:
-            raise PisoError(f"--{name.replace('_', '-')} must be at least 1, got {value}")
+        if isinstance(value, int) and not isinstance(value, bool) and value < low:
+            raise PisoError(f"--{name.replace('_', '-')} must be at least {low}, got {value}")
     threads = _get(args, "threads")
     if isinstance(threads, int) and not isinstance(threads, bool) and threads < 1:
         raise PisoError(f"--threads must be at least 1, got {threads}")

@@ -58,7 +58,8 @@ def add_parser(sub):
                    help="with --incompleteness: share of the budget for flanking fields")
     r = p.add_argument_group("running")
     r.add_argument("--scheduler", help="Dask scheduler address (tcp://HOST:8786) or scheduler file")
-    r.add_argument("--workers", type=int, default=2, help="local Dask worker processes")
+    r.add_argument("--workers", type=int, default=2,
+                   help="local Dask worker processes (0: plan in this process, without Dask)")
     r.add_argument("--threads", action="store_true", help="local workers as threads, not processes")
     r.add_argument("--limit", type=int, help="plan at most this many new events now")
     r.add_argument("--no-figures", action="store_true")

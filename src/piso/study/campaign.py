@@ -323,6 +323,9 @@ def run_campaign(folders, outdir, settings: CampaignSettings, *, scheduler=None,
                  processes=True, progress=True, limit=None, log=print):
     """Plan every event not yet done, on a Dask cluster, then gather the table.
 
+    ``workers=0`` (without ``scheduler``) plans the events in this process, one after
+    the other, without Dask.
+
     Returns a dict: counts, wall time, and the table (:func:`gather`).
     """
     from ..fileio import lock
@@ -352,7 +355,14 @@ def run_campaign(folders, outdir, settings: CampaignSettings, *, scheduler=None,
         log(f"{len(events)} events with a sky map ({listed} listed); {len(events) - len(todo)} done, "
             f"{len(todo)} to plan")
         failed = []
-        if todo:
+        if todo and not scheduler and int(workers) == 0:  # in this process, one after the other
+            for e in todo:
+                try:
+                    run_event(e, settings, str(out))
+                except Exception as exc:
+                    failed.append(e.name)
+                    log(f"warning: event {e.name} failed: {_one_line(exc)}")
+        elif todo:
             with dask_client(scheduler, workers, threads_per_worker=1, processes=processes) as client:
                 futs = [client.submit(run_event, e, settings, str(out), key=f"plan-{e.name}-{os.getpid()}",
                                       pure=False) for e in todo]

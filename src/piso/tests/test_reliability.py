@@ -487,7 +487,8 @@ def _settings():
 def _campaign(folder, out, log=lambda m: None):
     from piso.study.campaign import run_campaign
 
-    return run_campaign([folder], out, _settings(), workers=1, processes=False, progress=False, log=log)
+    # workers=0: in this process, without Dask (whose threads do not survive a fork)
+    return run_campaign([folder], out, _settings(), workers=0, progress=False, log=log)
 
 
 def _rows(out):
@@ -513,7 +514,7 @@ def test_campaign_redoes_corrupt_state_and_reports_bad_inputs(sim_folder, tmp_pa
     with pytest.raises(PisoError, match="other settings"):
         from piso.study.campaign import CampaignSettings, run_campaign
 
-        run_campaign([sim_folder], out, CampaignSettings(time_budget_s=60.0), workers=1, processes=False,
+        run_campaign([sim_folder], out, CampaignSettings(time_budget_s=60.0), workers=0,
                      progress=False, log=lambda m: None)
     truth = sim_folder / "truth.csv"
     good = truth.read_text()
@@ -548,8 +549,7 @@ def test_kill_and_resume_campaign(sim_folder, tmp_path):
     from piso.study.campaign import find_events, run_event
 
     ref = tmp_path / "ref"
-    run_event(find_events([sim_folder])[0][0], _settings())  # imports all a child needs (no Dask here)
-    import distributed  # noqa: F401
+    run_event(find_events([sim_folder])[0][0], _settings())  # imports all a child needs
 
     t0 = time.perf_counter()
     assert forked(lambda: _campaign(sim_folder, ref)) == 0
