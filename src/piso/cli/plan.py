@@ -44,7 +44,8 @@ def add_parser(sub):
     g.add_argument("--distance-range", nargs=2, type=quantity(u.Mpc, "--distance-range"),
                    metavar=("MIN", "MAX"), help="galaxy distance range (needed for a 2D sky map), e.g. 40Mpc 200Mpc")
     t = p.add_argument_group("telescope")
-    t.add_argument("--telescope", default="vla", help="vla, meerkat, atca, ugmrt, or a profile .toml/.yaml")
+    t.add_argument("--telescope", action="append", help="vla, meerkat, atca, ugmrt, or a profile .toml/.yaml "
+                   "(default vla); NAME[:BAND[:TIME]], repeat for a search with several telescopes")
     t.add_argument("--band", default="S", help="observing band (e.g. S, L, 16cm, B4)")
     t.add_argument("--frequency", type=quantity(u.GHz, "--frequency"),
                    help="beam frequency (default: band centre), e.g. 3GHz")
@@ -97,6 +98,9 @@ def add_parser(sub):
                         "meerkat-astrokat (YAML + CSV), atca-sched (.sch), atca-mosaic (.mos), csv, json, ecsv")
     o.add_argument("--force", action="store_true", help="overwrite existing output files")
     o.add_argument("-q", "--quiet", action="store_true", help="print only the summary")
+    from .search import add_search_options
+
+    add_search_options(p)
     p.set_defaults(run=run)
     return p
 
@@ -143,6 +147,10 @@ def _outputs(path, methods):
 
 
 def run(args):
+    from .search import dispatch
+
+    if (status := dispatch(args)) is not None:  # several epochs or telescopes: piso.search
+        return status
     from ..pipeline import observe, prepare, resolve_start, run as run_method
     from .report import print_comparison, print_plan
 
