@@ -68,7 +68,10 @@ def dispatch(args):
 def _graceid(args, inputs):
     if args.gwtm_graceid:
         return args.gwtm_graceid
-    m = re.search(r"([SG]W?\d{6}[a-z]{1,3})", Path(str(inputs.request.skymap)).name)
+    name = Path(str(inputs.request.skymap)).name
+    for word in ("bayestar", "lalinference", "bilby", "publicationsamples", "multiorder", "skymap"):
+        name = re.sub(word, ".", name, flags=re.IGNORECASE)
+    m = re.search(r"((?:S|GW|MS)\d{6}[a-z]{0,3})(?![a-z])", name)
     if m:
         return m.group(1)
     return str(inputs.localization.meta.get("objid") or "")

@@ -143,7 +143,7 @@ def _label(plan, epoch, e, merger, start, allowed, prob):
 
 
 def _targets(plan):
-    return {p.name for p in plan.pointings if p.extra.get("kind", "target") == "target"}
+    return {p.name for p in campaign_targets(plan)}
 
 
 def search_summary(result, *, compare=True):
@@ -172,7 +172,10 @@ def search_summary(result, *, compare=True):
             got = _targets(plan)
             every[i] &= got
             wanted = _targets(plans[i][0])
-            missing = [d for d in s.get("left_out_pointings", []) if d["name"] in wanted and d["name"] not in got]
+            why = {n: "only some of its parts scheduled" for n in s.get("partial_pointings", [])}
+            for d in s.get("left_out_pointings", []):
+                why.setdefault(d["name"], d["reason"])
+            missing = [{"name": k, "reason": why.get(k, "not scheduled")} for k in sorted(wanted - got)]
             per.append({
                 "telescope": x.telescope.name, "start_utc": s.get("start_utc"), "end_utc": s.get("end_utc"),
                 "start_days_after_merger": s["epoch"]["start_days_after_merger"],

@@ -28,7 +28,7 @@ from ..errors import PisoError
 from ..plan import Plan, Pointing
 
 __all__ = ["Epoch", "parse_epochs", "merger_time", "epoch_start", "campaign_targets", "reobserve",
-           "epoch_label", "TIMELINE_KEYS"]
+           "epoch_label", "covered", "TIMELINE_KEYS"]
 
 TIMELINE_KEYS = ("start_utc", "stop_utc", "lst_start_h", "slew_deg", "slew_s", "wait_s", "overhead_s",
                  "az_start_deg", "el_start_deg", "az_end_deg", "el_end_deg", "set_utc", "part", "n_parts")
@@ -155,31 +155,40 @@ def epoch_start(telescope, ra_deg, dec_deg, probability, earliest, block_s, *, w
     return earliest + TimeDelta(offsets[k], format="sec")
 
 
-def campaign_targets(plan):
-    """The target pointings of a scheduled plan, as they were chosen (no timeline, parts merged).
+def campaign_targets(plan, *, partial=None):
+    """The target pointings a scheduled plan observes whole, as they were chosen.
 
-    Calibrator scans are dropped; a target split into parts around phase-calibrator
-    visits becomes one pointing again (exposure and probability summed).
+    Calibrator scans are dropped and the timeline keys removed; a target split into
+    parts around phase-calibrator visits becomes one pointing again (exposure and
+    probability summed). A target of which only some parts are scheduled does not
+    reach its galaxies: it is left out (its name is appended to ``partial`` if a list
+    is given).
     """
-    merged = {}
+    groups = {}
     for p in plan.pointings:
-        if p.extra.get("kind", "target") != "target":
+        if p.extra.get("kind", "target") == "target":
+            groups.setdefault(p.name, []).append(p)
+    out = []
+    for name, parts in groups.items():
+        n_parts = int(parts[0].extra.get("n_parts", 1) or 1)
+        if len(parts) < n_parts:
+            if partial is not None:
+                partial.append(name)
             continue
-        extra = {k: v for k, v in p.extra.items() if k not in TIMELINE_KEYS}
-        if p.name not in merged:
-            merged[p.name] = dataclasses.replace(p, extra=extra)
-            continue
-        q = merged[p.name]
-        galaxies = q.galaxies if q.n_galaxies else p.galaxies
-        merged[p.name] = dataclasses.replace(
-            q, exposure_s=q.exposure_s + p.exposure_s, probability=q.probability + p.probability,
-            beam_probability=q.beam_probability + p.beam_probability, galaxies=galaxies)
-    out = list(merged.values())
-    for p in out:  # parts carry shares of the probability: restore the whole from the galaxies
-        if p.n_galaxies:
-            p.probability = float(np.sum(p.galaxies["probability"]))
-            p.beam_probability = float(np.sum(p.galaxies["probability"] * p.galaxies["beam_response"]))
+        q = parts[0]
+        galaxies = next((x.galaxies for x in parts if x.n_galaxies), q.galaxies)
+        extra = {k: v for k, v in q.extra.items() if k not in TIMELINE_KEYS}
+        q = dataclasses.replace(q, exposure_s=float(sum(x.exposure_s for x in parts)), galaxies=galaxies, extra=extra)
+        if q.n_galaxies:
+            q.probability = float(np.sum(galaxies["probability"]))
+            q.beam_probability = float(np.sum(galaxies["probability"] * galaxies["beam_response"]))
+        out.append(q)
     return sorted(out, key=lambda p: p.name)
+
+
+def covered(plan):
+    """Probability of the galaxies of the pointings a plan observes whole."""
+    return float(sum(p.probability for p in campaign_targets(plan)))
 
 
 def _deeper(p, depth):
@@ -246,14 +255,15 @@ def reobserve(targets, telescope, settings, budget_s, *, summary=None, depth=1.0
 
 
 def _finish(plan):
-    """Totals of the scheduled target pointings (as :func:`piso.pipeline.observe` reports them)."""
+    """Totals of the target pointings observed whole (as :func:`piso.pipeline.observe` reports them)."""
     s = plan.summary
-    pts = [p for p in plan.pointings if p.extra.get("kind", "target") == "target"]
-    names = {p.name for p in pts}
+    partial = []
+    pts = campaign_targets(plan, partial=partial)
     s["probability"] = float(sum(p.probability for p in pts))
-    s["n_pointings"] = len(names)
+    s["n_pointings"] = len(pts)
     s["n_galaxies"] = int(sum(p.n_galaxies for p in pts))
     s["time_used_s"] = float(sum(p.exposure_s for p in pts))
+    s["partial_pointings"] = partial
 
 
 def delay_after(merger, start):

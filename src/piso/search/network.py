@@ -137,7 +137,10 @@ def observe_on(inputs, keep, method, settings):
     keep = np.asarray(keep, bool)
     pr = inputs.problem
     sub = Problem(index=pr.index[keep], vec=pr.vec[keep], prob=pr.prob[keep], distance_mpc=pr.distance_mpc[keep])
+    from .epochs import _finish
+
     plan = observe(dataclasses.replace(inputs, problem=sub), method, settings)
+    _finish(plan)  # count only pointings observed whole
     s = plan.summary
     s.setdefault("region", {})["n_galaxies"] = int(len(pr))
     s["excluded_galaxies"] = {"n_galaxies": int(np.count_nonzero(~keep)), "probability": float(pr.prob[~keep].sum())}
@@ -145,9 +148,10 @@ def observe_on(inputs, keep, method, settings):
 
 
 def claimed_mask(plan, ids):
-    """Which of the region's galaxies (``ids``) the scheduled targets of ``plan`` claim."""
-    got = [np.asarray(p.galaxies["id"]).astype(str) for p in plan.pointings
-           if p.extra.get("kind", "target") == "target" and p.n_galaxies]
+    """Which of the region's galaxies (``ids``) the pointings ``plan`` observes whole claim."""
+    from .epochs import campaign_targets
+
+    got = [np.asarray(p.galaxies["id"]).astype(str) for p in campaign_targets(plan) if p.n_galaxies]
     if not got:
         return np.zeros(len(ids), bool)
     return np.isin(ids, np.concatenate(got))
@@ -214,7 +218,7 @@ def plan_network(inputs, settings, allowed, method="piso", *, strategy="sequenti
     if strategy != "sequential":
         raise PisoError(f"network strategy must be 'sequential' or 'independent', not {strategy!r}")
     if order is None:
-        order = sorted(range(n), key=lambda i: -independent[i].summary["probability"])
+        order = sorted(range(n), key=lambda i: -float(prob[ind_claims[i]].sum()))
     order = list(order)
     plans, claimed = [None] * n, [np.zeros(len(ids), bool) for _ in range(n)]
     taken = np.zeros(len(ids), bool)
