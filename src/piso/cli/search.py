@@ -36,6 +36,9 @@ def add_search_options(parser):
     g.add_argument("--network-strategy", default="sequential", choices=["sequential", "independent"],
                    help="several telescopes: sequential = each galaxy claimed by at most one telescope "
                         "(order by value, then improvement passes); independent = each planned alone")
+    g.add_argument("--network-order", default="auto", choices=["auto", "all", "value"],
+                   help="order of the sequential assignment: all = try every order, keep the best; value = "
+                        "decreasing probability of each telescope planned alone; auto = all for up to 3 telescopes")
     g.add_argument("--treasuremap", metavar="PATH",
                    help="write every plan's pointings as GW Treasure Map 'planned' pointings (JSON)")
     g.add_argument("--gwtm-graceid", help="event id for the Treasure Map (default: from the map's file name or OBJECT)")
@@ -162,7 +165,8 @@ def run_search(args):
                                          slew_in_budget=args.slew_in_budget, order_by=args.order_by,
                                          calibrators=settings_from_args(args, band=r.band)))
     result = plan_search(inputs, settings, epochs=epochs, merger=merger, method=args.method,
-                         strategy=args.network_strategy)
+                         strategy=args.network_strategy,
+                         order=None if args.network_order == "auto" else args.network_order)
     print_search(result, out)
 
     from ..export import render_schedule, schedule_table

@@ -97,17 +97,25 @@ def planned_pointings(plan, *, instrument_ids=None, snr=None):
         freq = float(band.frequency.to_value("GHz"))
     if snr is None:
         snr = s.get("snr", s.get("settings", {}).get("snr", 5.0))
+    from ..search.epochs import scans_of
+
     by_name = {}
-    for p in plan.pointings:
-        if p.extra.get("kind", "target") != "target":
+    for sc in scans_of(plan):
+        if sc["kind"] != "target":
             continue
-        if "start_utc" not in p.extra:
+        if not sc["start_utc"]:
             raise PisoError("Treasure Map pointings need a scheduled plan (times); drop --no-schedule")
-        if p.name in by_name:
-            by_name[p.name]["_exposure"] += p.exposure_s
+        if sc["name"] in by_name:
+            by_name[sc["name"]]["_exposure"] += sc["exposure_s"]
             continue
-        by_name[p.name] = {"ra": float(p.ra_deg), "dec": float(p.dec_deg), "_start": p.extra["start_utc"],
-                           "_exposure": float(p.exposure_s), "_probability": float(p.probability)}
+        by_name[sc["name"]] = {"ra": sc["ra_deg"], "dec": sc["dec_deg"], "_start": sc["start_utc"],
+                               "_exposure": sc["exposure_s"]}
+    prob = {p.name: float(p.probability) for p in plan.pointings if p.extra.get("kind", "target") == "target"}
+    if not getattr(plan, "scans", None):  # one pointing per scan: the parts share the probability
+        prob = {}
+        for p in plan.pointings:
+            if p.extra.get("kind", "target") == "target":
+                prob[p.name] = prob.get(p.name, 0.0) + float(p.probability)
     out = []
     for name, r in by_name.items():
         depth = None
@@ -118,7 +126,7 @@ def planned_pointings(plan, *, instrument_ids=None, snr=None):
             doc["instrumentid"] = int(ids[tel_name.lower()])
         doc.update(instrument=tel_name, time=_time(r["_start"]), status="planned", depth=depth,
                    depth_unit="flux_jy", band=gwtm_band(freq) if freq else "other", pos_angle=0.0)
-        doc["piso"] = {"name": name, "exposure_s": r["_exposure"], "probability": r["_probability"],
+        doc["piso"] = {"name": name, "exposure_s": r["_exposure"], "probability": prob.get(name, 0.0),
                        "epoch": s.get("epoch", {}).get("label", "")}
         out.append(doc)
     return out

@@ -51,7 +51,7 @@ def _block_s(inputs):
 
 
 def plan_search(inputs, settings, *, epochs=None, merger=None, method="piso", strategy="sequential", passes=2,
-                compare=True):
+                order=None, compare=True):
     """Plan a search with one or more telescopes over one or more epochs.
 
     Parameters
@@ -71,6 +71,8 @@ def plan_search(inputs, settings, *, epochs=None, merger=None, method="piso", st
         How the telescopes share the galaxies (see :mod:`piso.search.network`).
     passes : int
         Improvement passes of the sequential assignment.
+    order : {'all', 'value'} or list of int, optional
+        Order of the sequential assignment (see :func:`~piso.search.network.plan_network`).
     compare : bool
         Keep the independent plans' overlap in the summary (they are made anyway).
 
@@ -106,7 +108,7 @@ def plan_search(inputs, settings, *, epochs=None, merger=None, method="piso", st
         allowed.append(ok)
     first = [dataclasses.replace(s, start=starts[i][0]) for i, s in enumerate(settings)]
     if n > 1:
-        net = plan_network(inputs, first, allowed, method, strategy=strategy, passes=passes)
+        net = plan_network(inputs, first, allowed, method, strategy=strategy, passes=passes, order=order)
     else:
         plan = observe_on(inputs[0], allowed[0], method, first[0])
         ids = region_ids(inputs[0])
@@ -203,6 +205,7 @@ def search_summary(result, *, compare=True):
         "strategy": net.strategy,
         "order": [inputs[j].telescope.name for j in net.order],
         "history": [list(h) for h in net.history],
+        "orders_tried": dict(net.orders),
         "telescopes": telescopes,
         "epochs": epochs,
         "probability": float(sum(t["probability"] for t in telescopes)),

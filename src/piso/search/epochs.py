@@ -28,10 +28,11 @@ from ..errors import PisoError
 from ..plan import Plan, Pointing
 
 __all__ = ["Epoch", "parse_epochs", "merger_time", "epoch_start", "campaign_targets", "reobserve",
-           "epoch_label", "covered", "TIMELINE_KEYS"]
+           "epoch_label", "covered", "scans_of", "TIMELINE_KEYS"]
 
 TIMELINE_KEYS = ("start_utc", "stop_utc", "lst_start_h", "slew_deg", "slew_s", "wait_s", "overhead_s",
-                 "az_start_deg", "el_start_deg", "az_end_deg", "el_end_deg", "set_utc", "part", "n_parts")
+                 "az_start_deg", "el_start_deg", "az_end_deg", "el_end_deg", "set_utc", "part", "n_parts",
+                 "phase_calibrator", "phase_calibrator_sep_deg", "setup_s", "lst_start")
 """Per-scan keys a schedule adds to a pointing's ``extra`` (dropped before re-scheduling)."""
 
 
@@ -155,6 +156,27 @@ def epoch_start(telescope, ra_deg, dec_deg, probability, earliest, block_s, *, w
     return earliest + TimeDelta(offsets[k], format="sec")
 
 
+def scans_of(plan):
+    """Every scan of a scheduled plan in observing order, as dicts.
+
+    Keys ``name`` (the pointing's for a target scan), ``kind``, ``ra_deg``, ``dec_deg``,
+    ``exposure_s``, ``start_utc``, ``stop_utc``, ``part``, ``n_parts``. Reads both plan
+    layouts: a ``scans`` list beside whole pointings, or one pointing per scan with the
+    timeline in its ``extra``.
+    """
+    scans = getattr(plan, "scans", None)
+    if scans:
+        return [{"name": s.pointing or s.name if s.kind == "target" else s.name, "kind": s.kind,
+                 "ra_deg": float(s.ra_deg), "dec_deg": float(s.dec_deg), "exposure_s": float(s.exposure_s),
+                 "start_utc": s.start_utc, "stop_utc": s.stop_utc, "part": int(s.part), "n_parts": int(s.n_parts)}
+                for s in scans]
+    return [{"name": p.name, "kind": p.extra.get("kind", "target"), "ra_deg": float(p.ra_deg),
+             "dec_deg": float(p.dec_deg), "exposure_s": float(p.exposure_s),
+             "start_utc": p.extra.get("start_utc", ""), "stop_utc": p.extra.get("stop_utc", ""),
+             "part": int(p.extra.get("part", 1) or 1), "n_parts": int(p.extra.get("n_parts", 1) or 1)}
+            for p in plan.pointings]
+
+
 def campaign_targets(plan, *, partial=None):
     """The target pointings a scheduled plan observes whole, as they were chosen.
 
@@ -164,6 +186,9 @@ def campaign_targets(plan, *, partial=None):
     reach its galaxies: it is left out (its name is appended to ``partial`` if a list
     is given).
     """
+    if getattr(plan, "scans", None):  # pointings are whole already, the timeline is in the scans
+        return sorted((dataclasses.replace(p, extra={k: v for k, v in p.extra.items() if k not in TIMELINE_KEYS})
+                       for p in plan.pointings), key=lambda p: p.name)
     groups = {}
     for p in plan.pointings:
         if p.extra.get("kind", "target") == "target":

@@ -9,9 +9,13 @@ Assignment (:func:`plan_network`)
     1. Each telescope is planned alone on the galaxies it can observe (the
        *independent* plans, also the comparison: their overlap is the
        probability counted twice).
-    2. Sequential: the telescopes in decreasing order of the probability of
-       their independent plan; the first keeps its plan, each next one is
-       planned on the galaxies not claimed before it.
+    2. Sequential: the first telescope keeps its independent plan, each next
+       one is planned on the galaxies not claimed before it. Every order is tried
+       for up to three telescopes (plans of a shared prefix are made once) and the
+       best kept; with more, the order is decreasing independent probability.
+       Measured (``benchmarks/bench_network.py``): the order matters by a few per
+       cent and no simple rule found the best one (decreasing value was the worst
+       of the six orders on S230518h and S240422ed).
     3. Improvement: each telescope in turn is planned again on the galaxies
        the others have not claimed; the new plan is kept when the total
        probability covered grows. Repeated until a pass gains nothing (at most
@@ -25,6 +29,7 @@ compares this with every fixed order and with the independent plans.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 from dataclasses import dataclass, field
 
 import astropy.units as u
@@ -170,6 +175,8 @@ class NetworkResult:
     """(step, total probability) after each accepted change."""
     independent: list | None = None
     """The independent plans (before assignment), when made."""
+    orders: dict = field(default_factory=dict)
+    """Total probability of each sequential order tried (before improvement)."""
 
     @property
     def probability(self):
@@ -196,8 +203,11 @@ def plan_network(inputs, settings, allowed, method="piso", *, strategy="sequenti
         ``piso`` or ``ranked``.
     strategy : {'sequential', 'independent'}
         ``independent`` plans each telescope alone (galaxies may be claimed twice).
-    order : list of int, optional
-        Fixed order for the sequential step (default: decreasing independent probability).
+    order : {'all', 'value'} or list of int, optional
+        Order of the sequential step: ``all`` tries every order and keeps the best
+        (plans of common prefixes are shared: 12 plans for three telescopes), ``value``
+        is decreasing probability of the independent plans; default ``all`` for up
+        to three telescopes, else ``value``.
     passes : int
         Most improvement passes (0: none).
     independent : list of Plan, optional
@@ -217,18 +227,43 @@ def plan_network(inputs, settings, allowed, method="piso", *, strategy="sequenti
         return NetworkResult(list(independent), ind_claims, "independent", list(range(n)), independent=independent)
     if strategy != "sequential":
         raise PisoError(f"network strategy must be 'sequential' or 'independent', not {strategy!r}")
+    memo = {}  # order prefix -> (plan, claims) of its last telescope
+
+    def sequence(seq):
+        plans_, claimed_ = [None] * n, [np.zeros(len(ids), bool) for _ in range(n)]
+        taken = np.zeros(len(ids), bool)
+        for step, i in enumerate(seq):
+            key = tuple(seq[:step + 1])
+            if step == 0:
+                memo[key] = (independent[i], ind_claims[i])
+            elif key not in memo:
+                plan = observe_on(inputs[i], allowed[i] & ~taken, method, settings[i])
+                memo[key] = (plan, claimed_mask(plan, ids))
+            plans_[i], claimed_[i] = memo[key]
+            taken |= claimed_[i]
+        return plans_, claimed_
+
     if order is None:
-        order = sorted(range(n), key=lambda i: -float(prob[ind_claims[i]].sum()))
-    order = list(order)
-    plans, claimed = [None] * n, [np.zeros(len(ids), bool) for _ in range(n)]
-    taken = np.zeros(len(ids), bool)
-    for step, i in enumerate(order):
-        if step == 0:
-            plans[i], claimed[i] = independent[i], ind_claims[i]
+        order = "all" if n <= 3 else "value"
+    tried = {}
+    if isinstance(order, str):
+        if order == "value":
+            orders = [sorted(range(n), key=lambda i: -float(prob[ind_claims[i]].sum()))]
+        elif order == "all":
+            orders = [list(p) for p in itertools.permutations(range(n))]
         else:
-            plans[i] = observe_on(inputs[i], allowed[i] & ~taken, method, settings[i])
-            claimed[i] = claimed_mask(plans[i], ids)
-        taken |= claimed[i]
+            raise PisoError(f"network order must be 'value', 'all' or a list of indices, not {order!r}")
+    else:
+        orders = [list(order)]
+    best = None
+    for seq in orders:
+        plans_, claimed_ = sequence(seq)
+        v = _value(prob, claimed_)
+        tried[">".join(inputs[i].telescope.name for i in seq)] = v
+        if best is None or v > best[0] + 1e-12:
+            best = (v, seq, plans_, claimed_)
+    _, order, plans, claimed = best
+    plans, claimed = list(plans), list(claimed)
     history = [("sequential", _value(prob, claimed))]
     for k in range(passes):
         gained = False
@@ -248,7 +283,7 @@ def plan_network(inputs, settings, allowed, method="piso", *, strategy="sequenti
     for i, p in enumerate(plans):
         p.summary["network"] = {"strategy": "sequential", "order": [inputs[j].telescope.name for j in order],
                                 "position": order.index(i) + 1}
-    return NetworkResult(plans, claimed, "sequential", order, history, independent)
+    return NetworkResult(plans, claimed, "sequential", order, history, independent, tried)
 
 
 def overlap(plans, ids, prob):

@@ -21,7 +21,7 @@ from astropy.time import Time
 from piso.errors import PisoError
 from piso.search import (campaign_targets, merger_time, network_requests, parse_epochs, parse_telescope,
                          plan_search, prepare_network)
-from piso.search.epochs import epoch_start
+from piso.search.epochs import epoch_start, scans_of
 from piso.search.network import claimed_mask, overlap, region_ids
 
 MAP = "S230518hbayestar.multiorder.fits"
@@ -51,7 +51,7 @@ def campaign(skymaps):
     settings = [ScheduleSettings(start=merger, max_seconds=0.05, calibrators=CalibratorSettings()) for _ in inputs]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        result = plan_search(inputs, settings, epochs=epochs, merger=merger, passes=1)
+        result = plan_search(inputs, settings, epochs=epochs, merger=merger, passes=1, order="value")
     return result
 
 
@@ -121,14 +121,15 @@ def test_every_epoch_schedule_is_valid_on_its_own_date(campaign):
             earliest = merger + campaign.epochs[e].delay
             assert start >= earliest - 1 * u.s
             assert start <= earliest + 1 * u.day + 1 * u.s
-            t0 = Time([p.extra["start_utc"] for p in plan.pointings])
-            t1 = Time([p.extra["stop_utc"] for p in plan.pointings])
+            scans = scans_of(plan)
+            t0 = Time([sc["start_utc"] for sc in scans])
+            t1 = Time([sc["stop_utc"] for sc in scans])
             assert np.all(t0[1:] >= t1[:-1] - 1e-3 * u.s)  # in order, no overlap
             assert t0[0] >= start - 1e-3 * u.s
             assert (t1[-1] - start).to_value(u.s) <= s["budget_s"] + 1e-3
             assert s["budget_s"] == pytest.approx(block * campaign.epochs[e].depth)
-            ra = np.array([p.ra_deg for p in plan.pointings])
-            dec = np.array([p.dec_deg for p in plan.pointings])
+            ra = np.array([sc["ra_deg"] for sc in scans])
+            dec = np.array([sc["dec_deg"] for sc in scans])
             assert np.all(dec >= tel.dec_min.to_value(u.deg) - 1e-9)
             assert np.all(dec <= tel.dec_max.to_value(u.deg) + 1e-9)
             for f in (0.0, 0.5, 1.0):  # start, middle and end of every scan
@@ -138,8 +139,8 @@ def test_every_epoch_schedule_is_valid_on_its_own_date(campaign):
             # the date changes: the same fields are at other hour angles
             if e:
                 prev = row[e - 1]
-                assert plan.pointings[0].extra["start_utc"][:10] != prev.pointings[0].extra["start_utc"][:10]
-            kinds = {p.extra.get("kind", "target") for p in plan.pointings}
+                assert scans[0]["start_utc"][:10] != scans_of(prev)[0]["start_utc"][:10]
+            kinds = {sc["kind"] for sc in scans}
             assert "target" in kinds and len(kinds) > 1  # calibrators recomputed for the date
 
 
@@ -155,6 +156,42 @@ def test_sharing_beats_independent_union(campaign):
     # the first telescope in the order keeps its independent plan, so sharing never covers less than it
     first = campaign.network.order[0]
     assert campaign.summary["probability"] >= campaign.network.independent[first].summary["probability"] - 1e-12
+
+
+def test_all_orders_keep_the_best(skymaps):
+    """order='all' is at least every fixed order, and improvement passes never lose probability."""
+    from piso.catalogs import uniform_in_volume
+    from piso.localization import Localization
+    from piso.pipeline import PlanRequest
+    from piso.schedule import ScheduleSettings
+    from piso.search.network import plan_network
+
+    path = skymaps / MAP
+    if not path.is_file():
+        pytest.skip(f"{path} not found")
+    cat = uniform_in_volume(Localization.read(path), 250, seed=11)
+    specs = [parse_telescope(t) for t in ("vla", "meerkat", "atca")]
+    inputs = prepare_network(network_requests(PlanRequest(str(path), cat, time_budget=40 * u.min), specs))
+    start = merger_time(inputs[0].localization) + 1 * u.day
+    settings = [ScheduleSettings(start=start, max_seconds=0.02) for _ in inputs]
+    allowed = [np.ones(len(inputs[0].problem), bool)] * 3
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        best = plan_network(inputs, settings, allowed, order="all", passes=0)
+        assert len(best.orders) == 6
+        assert best.probability == pytest.approx(max(best.orders.values()))
+        # (the ordering of each block is time-limited, so plans made again may differ slightly:
+        # compare only within one call)
+        fixed = plan_network(inputs, settings, allowed, order=[2, 0, 1], passes=0, independent=best.independent)
+        assert list(fixed.orders) == ["atca>vla>meerkat"]
+        improved = plan_network(inputs, settings, allowed, order=[2, 0, 1], passes=2, independent=best.independent)
+        assert improved.probability >= improved.history[0][1] - 1e-12
+        assert [h[1] for h in improved.history] == sorted(h[1] for h in improved.history)
+        ind = plan_network(inputs, settings, allowed, strategy="independent", independent=best.independent)
+    ids, prob = region_ids(inputs[0]), inputs[0].problem.prob
+    for net in (best, fixed, improved):
+        assert overlap(net.plans, ids, prob)["n_galaxies"] == 0
+    assert ind.plans == best.independent
 
 
 def test_deeper_epochs_scale_exposures(skymaps):
@@ -261,9 +298,10 @@ def test_treasuremap_pointings(campaign):
         name = plan.summary["telescope"]
         firsts = {}
         total = {}
-        for p in _targets(plan):
-            firsts.setdefault(p.name, p.extra["start_utc"])
-            total[p.name] = total.get(p.name, 0.0) + p.exposure_s
+        for sc in scans_of(plan):
+            if sc["kind"] == "target":
+                firsts.setdefault(sc["name"], sc["start_utc"])
+                total[sc["name"]] = total.get(sc["name"], 0.0) + sc["exposure_s"]
         rows = {d["piso"]["name"]: d for d in doc["pointings"]
                 if d["instrument"] == name and d["piso"]["epoch"] == plan.summary["epoch"]["label"]}
         assert set(rows) == set(firsts)
