@@ -13,7 +13,7 @@ masses from 50MGC), every telescope gets a block one day after the merger (its o
   order of their independent value, the same with improvement passes, the best and worst of
   the six orders, and the best order with improvement passes (the default).
 
-    python benchmarks/bench_network.py                 # four maps, 5000 galaxies, 4 h blocks
+    python benchmarks/bench_network.py --json benchmarks/results/network.json   # four maps, 5000 galaxies, 4 h
     python benchmarks/bench_network.py --n 2000 --block 2h --maps S240422ed
 """
 
@@ -30,7 +30,7 @@ SHARED = Path(os.environ.get("PISO_SHARED_DATA", HERE.parent.parent / "shared" /
 MAPS = {
     "S230518h": "S230518hbayestar.multiorder.fits",
     "S240422ed": "S240422ed_bayestar.fits.gz",
-    "S200219ac": "S200219ac-3-Update.fits.gz",
+    "GW170817": "GW170817_skymap.fits.gz",
     "MS220722v": "MS220722v_bayestar.multiorder.fits",
 }
 

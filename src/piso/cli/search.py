@@ -28,7 +28,7 @@ def add_search_options(parser):
         "search campaign (several epochs and/or several telescopes; --telescope NAME[:BAND[:TIME]] repeated)")
     g.add_argument("--epochs", nargs="+", metavar="DELAY",
                    help="observe the same pointings at these delays after the merger, e.g. 3d 14d 60d 150d "
-                        "(each epoch scheduled on its own date)")
+                        "(each epoch scheduled on its own date, starting within a day of it; --start is not used)")
     g.add_argument("--epoch-depth", nargs="+", metavar="FACTOR",
                    help="exposure factor per epoch relative to the first (e.g. 1 1 2 4; one value: all later "
                         "epochs); the rms falls by sqrt(FACTOR)")

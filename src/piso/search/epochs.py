@@ -50,6 +50,11 @@ class Epoch:
         return epoch_label(self.delay)
 
 
+def _seconds(x):
+    """Seconds from a time Quantity (or a number of seconds)."""
+    return float(u.Quantity(x, u.s).to_value(u.s))
+
+
 def epoch_label(delay):
     """``3d``, ``12h``, ``1.5d``: a short label of a delay for file names."""
     d = float(u.Quantity(delay).to_value(u.day))
@@ -120,9 +125,11 @@ def merger_time(localization=None, given=None):
     return Time(float(gps), format="gps").utc
 
 
-def epoch_start(telescope, ra_deg, dec_deg, probability, earliest, block_s, *, within_s=86400.0, step_s=1800.0,
-                max_galaxies=2000):
+def epoch_start(telescope, ra_deg, dec_deg, probability, earliest, block_s, *, within_s=1 * u.day,
+                step_s=30 * u.min, max_galaxies=2000):
     """The block start in ``[earliest, earliest + within_s]`` that keeps the most probability up.
+
+    ``block_s``, ``within_s`` and ``step_s`` are time Quantities (or seconds).
 
     The score of a start is the probability-weighted fraction of the block the
     galaxies spend above the elevation limit (inside the declination limits),
@@ -135,13 +142,14 @@ def epoch_start(telescope, ra_deg, dec_deg, probability, earliest, block_s, *, w
 
     ra, dec, p = (np.asarray(x, float).ravel() for x in (ra_deg, dec_deg, probability))
     earliest = Time(earliest)
+    block_s, within_s, step_s = _seconds(block_s), _seconds(within_s), _seconds(step_s)
     if ra.size == 0 or not p.sum() > 0:
         return earliest
     if ra.size > max_galaxies:
         top = np.argsort(-p)[:max_galaxies]
         ra, dec, p = ra[top], dec[top], p[top]
     offsets = np.arange(0.0, within_s + 1e-9, step_s)
-    samples = np.linspace(0.0, float(block_s), max(2, int(np.ceil(float(block_s) / step_s)) + 1))
+    samples = np.linspace(0.0, block_s, max(2, int(np.ceil(block_s / step_s)) + 1))
     grid = offsets[:, None] + samples[None, :]
     try:
         with warnings.catch_warnings():
@@ -242,8 +250,8 @@ def reobserve(targets, telescope, settings, budget_s, *, summary=None, depth=1.0
     telescope : `~piso.telescopes.Telescope` or str
     settings : `~piso.schedule.ScheduleSettings`
         The epoch's settings (its own start).
-    budget_s : float
-        Block length of the first epoch (seconds); the epoch's block is
+    budget_s : `~astropy.units.Quantity` or float
+        Block length of the first epoch (seconds if a number); the epoch's block is
         ``depth * budget_s``, lengthened by up to ``max_extension`` of it when
         the pointings do not fit (other slews and calibrators on another date).
     summary : dict, optional
@@ -262,7 +270,7 @@ def reobserve(targets, telescope, settings, budget_s, *, summary=None, depth=1.0
     base.update(time_used_s=float(sum(p.exposure_s for p in pts)), n_pointings=len(pts),
                 probability=float(sum(p.probability for p in pts)))
     plan = Plan(pointings=pts, summary=base)
-    budget = float(budget_s) * depth
+    budget = _seconds(budget_s) * depth
     limit = budget * (1 + max_extension)
     extended = 0.0
     while True:

@@ -407,3 +407,50 @@ def test_cli_single_telescope_unchanged(tmp_path, capsys):
     doc = json.loads(out.read_text())
     assert doc["summary"]["telescope"] == "vla" and doc["summary"]["band"] == "S"
     assert "epoch" not in doc["summary"]
+
+
+# --------------------------------------------------------------------------- invariants
+
+def _fake_plan(ids, prob, groups):
+    from piso.plan import Plan, Pointing
+
+    pts = []
+    for k, members in enumerate(groups):
+        g = {"id": np.asarray(ids)[members].astype(str), "ra_deg": np.zeros(len(members)),
+             "dec_deg": np.zeros(len(members)), "distance_mpc": np.ones(len(members)),
+             "offset_arcmin": np.zeros(len(members)), "beam_response": np.ones(len(members)),
+             "probability": np.asarray(prob)[members], "time_needed_s": np.ones(len(members))}
+        pts.append(Pointing(name=f"P{k + 1:03d}", ra_deg=0.0, dec_deg=0.0, exposure_s=60.0,
+                            probability=float(np.sum(g["probability"])), beam_probability=0.0, galaxies=g))
+    return Plan(pointings=pts, summary={})
+
+
+try:
+    from hypothesis import given, settings as hsettings, strategies as st
+except ImportError:  # pragma: no cover
+    given = None
+
+if given is not None:
+    @hsettings(max_examples=60, deadline=None)
+    @given(st.integers(1, 40), st.lists(st.lists(st.lists(st.integers(0, 39), max_size=5), max_size=4),
+                                        min_size=1, max_size=4), st.integers(0, 2**31 - 1))
+    def test_overlap_accounting(n, plans_members, seed):
+        rng = np.random.default_rng(seed)
+        prob = rng.random(n)
+        ids = np.array([f"g{i}" for i in range(n)])
+        plans = []
+        for groups in plans_members:
+            groups = [sorted({m % n for m in g}) for g in groups]  # a galaxy once per pointing
+            plans.append(_fake_plan(ids, prob, groups))
+        ov = overlap(plans, ids, prob)
+        masks = [claimed_mask(p, ids) for p in plans]
+        count = np.sum(masks, axis=0)
+        assert ov["probability_union"] == pytest.approx(prob[count > 0].sum())
+        assert ov["probability_sum"] == pytest.approx(sum(prob[m].sum() for m in masks))
+        assert ov["probability_sum"] - ov["probability_union"] == pytest.approx(ov["probability_counted_twice"])
+        assert ov["n_galaxies"] == int(np.count_nonzero(count > 1))
+        assert (ov["n_galaxies"] == 0) == all(not (masks[a] & masks[b]).any()
+                                              for a in range(len(masks)) for b in range(a + 1, len(masks)))
+        for p, m in zip(plans, masks):  # a plan claims exactly the galaxies of its pointings
+            got = {g for q in p.pointings for g in q.galaxies["id"]}
+            assert set(ids[m]) == got
