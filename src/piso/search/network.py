@@ -76,10 +76,13 @@ def parse_telescope(text):
 def network_requests(base, specs):
     """One :class:`~piso.pipeline.PlanRequest` per telescope, all at the same luminosity limit.
 
-    Without ``base.luminosity`` the limit is the one the base request's
-    reference time reaches at the reference distance with the first telescope's
-    band sensitivity (``240 s at 200 Mpc`` on VLA S band by default), so every
-    telescope reaches the same galaxies in its own time (its band's rms).
+    Each telescope reaches the limit in its own time (its band's sensitivity). When the
+    request model sets the limit per band itself (a ``spectral_index`` field and no
+    ``reference_time``), that model is used as it is. Otherwise the limit is the one the
+    base request's reference time reaches at the reference distance with the first
+    telescope's band (``240 s at 200 Mpc`` on VLA S band by default), given to every
+    telescope as ``luminosity`` (at the first band's frequency, carried to the others
+    with the spectral index when the request has one, else flat).
     """
     from ..exposure import ExposureModel
     from ..telescopes import get_telescope
@@ -91,8 +94,9 @@ def network_requests(base, specs):
         tel = get_telescope(s.name)
         band = s.band or (base.band if len(specs) == 1 else DEFAULT_BANDS.get(tel.name.lower(), base.band))
         resolved.append((s, tel, tel.band(band)))
-    lum, how = base.luminosity, "given"
-    if lum is None and len(specs) > 1:
+    per_band = hasattr(base, "spectral_index")  # the request scales a 3 GHz limit to each band
+    lum, how, changes = base.luminosity, "given", {}
+    if len(specs) > 1 and lum is None and getattr(base, "reference_time", None) is not None:
         s0, tel0, band0 = resolved[0]
         if band0.rms_sqrt_time is None:
             raise PisoError(f"--telescope {s0.name}: no sensitivity is known for band {band0.name}; "
@@ -101,9 +105,14 @@ def network_requests(base, specs):
                             ).limiting_luminosity(band0.rms_sqrt_time, base.snr)
         how = (f"{base.reference_time:g} at {base.reference_distance:g} with {tel0.name} {band0.name} "
                f"({base.snr:g} sigma)")
+        if per_band:  # the request's luminosity is set at 3 GHz: carry it there from the first band
+            from ..exposure import luminosity_at
+
+            lum = lum * (lum / luminosity_at(band0.frequency, lum, base.spectral_index)).decompose()
+            changes["reference_time"] = None
     out = []
     for s, tel, band in resolved:
-        if lum is not None and band.rms_sqrt_time is None:
+        if band.rms_sqrt_time is None and (lum is not None or per_band) and len(specs) > 1:
             raise PisoError(f"--telescope {s.name}: no sensitivity is known for band {band.name}")
         extra = dict(base.extra)
         if lum is not None and len(specs) > 1:
@@ -111,7 +120,7 @@ def network_requests(base, specs):
                                            "from": how}
         out.append(dataclasses.replace(base, telescope=s.name, band=band.name, luminosity=lum,
                                        time_budget=base.time_budget if s.time is None else s.time,
-                                       extra=extra))
+                                       extra=extra, **changes))
     return out
 
 

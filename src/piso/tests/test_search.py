@@ -127,7 +127,13 @@ def test_every_epoch_schedule_is_valid_on_its_own_date(campaign):
             assert np.all(t0[1:] >= t1[:-1] - 1e-3 * u.s)  # in order, no overlap
             assert t0[0] >= start - 1e-3 * u.s
             assert (t1[-1] - start).to_value(u.s) <= s["budget_s"] + 1e-3
-            assert s["budget_s"] == pytest.approx(block * campaign.epochs[e].depth)
+            # the block: the first epoch's, times the depth, lengthened by at most 25 % (reported) when
+            # slews and calibrators on another date do not leave room for every pointing
+            want = block * campaign.epochs[e].depth
+            assert want - 1e-6 <= s["budget_s"] <= (1.25 if e else 1.0) * want + 1e-6
+            d = campaign.summary["epochs"][e]["telescopes"][i]
+            assert d["block_s"] == pytest.approx(s["budget_s"])
+            assert d["extended_s"] == pytest.approx(s["budget_s"] - want, abs=1e-6)
             ra = np.array([sc["ra_deg"] for sc in scans])
             dec = np.array([sc["dec_deg"] for sc in scans])
             assert np.all(dec >= tel.dec_min.to_value(u.deg) - 1e-9)
@@ -242,20 +248,32 @@ def test_parse_errors():
         parse_telescope("vla:S:3GHz")
 
 
-def test_network_requests_share_one_luminosity_limit():
-    from piso.exposure import ExposureModel
+def test_network_requests_share_one_luminosity_limit(skymaps):
+    from piso.catalogs import uniform_in_volume
+    from piso.localization import Localization
     from piso.pipeline import PlanRequest
     from piso.telescopes import get_telescope
 
-    reqs = network_requests(PlanRequest("x.fits", "y.csv"), [parse_telescope(t) for t in ("vla", "meerkat", "atca")])
+    path = skymaps / MAP
+    if not path.is_file():
+        pytest.skip(f"{path} not found")
+    cat = uniform_in_volume(Localization.read(path), 50, seed=1)
+    specs = [parse_telescope(t) for t in ("vla", "meerkat", "atca")]
+    reqs = network_requests(PlanRequest(str(path), cat), specs)
     assert [r.band for r in reqs] == ["S", "L", "16cm"]
-    lum = {float(r.luminosity.to_value(u.erg / u.s / u.Hz)) for r in reqs}
-    assert len(lum) == 1
-    # VLA S band at the default reference (240 s at 200 Mpc) sets the limit; MeerKAT reaches it faster
-    vla = get_telescope("vla").band("S").rms_sqrt_time
-    mk = get_telescope("meerkat").band("L").rms_sqrt_time
-    model = ExposureModel.from_sensitivity(mk, reqs[1].luminosity, 4.0, reference_distance=200 * u.Mpc)
-    assert model.reference_time.to_value(u.s) == pytest.approx(240 * (mk / vla).decompose().value ** 2, rel=1e-6)
+    inputs = prepare_network(reqs)
+    # independently: the luminosity each telescope reaches on axis at the reference distance in its
+    # reference time (snr x rms), carried to 3 GHz with the request's spectral index (flat without one)
+    alpha = getattr(reqs[0], "spectral_index", 0.0)
+    lums = []
+    for x in inputs:
+        band = get_telescope(x.request.telescope).band(x.request.band)
+        rms = band.rms_sqrt_time / np.sqrt(x.exposure.reference_time)
+        lum = 4 * np.pi * x.exposure.reference_distance**2 * x.request.snr * rms
+        lums.append(float((lum / (band.frequency / (3 * u.GHz)).decompose() ** alpha).to_value(u.erg / u.s / u.Hz)))
+    assert lums == pytest.approx([lums[0]] * 3, rel=1e-2)  # (reference times may be whole seconds)
+    t = {x.telescope.name: float(x.exposure.reference_time.to_value(u.s)) for x in inputs}
+    assert t["meerkat"] < t["vla"] < t["atca"]
     with pytest.raises(PisoError, match="once"):
         network_requests(PlanRequest("x.fits", "y.csv"), [parse_telescope("vla"), parse_telescope("vla:L")])
 
