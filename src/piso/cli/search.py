@@ -32,21 +32,21 @@ def add_search_options(parser):
     g.add_argument("--epoch-depth", nargs="+", metavar="FACTOR",
                    help="exposure factor per epoch relative to the first (e.g. 1 1 2 4; one value: all later "
                         "epochs); the rms falls by sqrt(FACTOR)")
-    g.add_argument("--merger-time", help="merger time (UTC) for --epochs (default: the sky map's DATE-OBS)")
+    g.add_argument("--merger-time", help="merger time (UTC) for --epochs; none: the sky map's DATE-OBS")
     g.add_argument("--network-strategy", default="sequential", choices=["sequential", "independent"],
                    help="several telescopes: sequential = each galaxy claimed by at most one telescope "
-                        "(order by value, then improvement passes); independent = each planned alone")
+                        "(sequential assignment, then improvement passes); independent = each planned alone")
     g.add_argument("--network-order", default="auto", choices=["auto", "all", "value"],
                    help="order of the sequential assignment: all = try every order, keep the best; value = "
                         "decreasing probability of each telescope planned alone; auto = all for up to 3 telescopes")
     g.add_argument("--treasuremap", metavar="PATH",
                    help="write every plan's pointings as GW Treasure Map 'planned' pointings (JSON)")
-    g.add_argument("--gwtm-graceid", help="event id for the Treasure Map (default: from the map's file name or OBJECT)")
+    g.add_argument("--gwtm-graceid", help="event id for the Treasure Map; none: from the map's file name or OBJECT")
     g.add_argument("--gwtm-instrument", action="append", default=[], metavar="NAME=ID",
                    help="Treasure Map instrument id of a telescope, e.g. vla=NN (needed to post)")
     g.add_argument("--gwtm-post", action="store_true",
-                   help="also POST the pointings to the Treasure Map (token in $GWTM_API_TOKEN); off by default")
-    g.add_argument("--gwtm-url", default=None, help="pointings URL for --gwtm-post (default: treasuremap.space)")
+                   help="also POST the pointings to the Treasure Map (token in $GWTM_API_TOKEN)")
+    g.add_argument("--gwtm-url", default=None, help="pointings URL for --gwtm-post; none: https://treasuremap.space/api/v1/pointings")
     return g
 
 
