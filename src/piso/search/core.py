@@ -133,6 +133,7 @@ def plan_search(inputs, settings, *, epochs=None, merger=None, method="piso", st
 
 def _label(plan, epoch, e, merger, start, allowed, prob):
     s = plan.summary
+    start = s.get("start_utc") or start  # the block as scheduled (a later start may have been taken)
     s["epoch"] = {"index": e + 1, "label": epoch.label if merger is not None else "",
                   "delay_days": float(u.Quantity(epoch.delay).to_value(u.day)), "depth": float(epoch.depth),
                   "rms_factor": float(1 / np.sqrt(epoch.depth)),

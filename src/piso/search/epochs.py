@@ -240,7 +240,8 @@ class Reobserved:
     notes: list = field(default_factory=list)
 
 
-def reobserve(targets, telescope, settings, budget_s, *, summary=None, depth=1.0, max_extension=0.25):
+def reobserve(targets, telescope, settings, budget_s, *, summary=None, depth=1.0, max_extension=0.25,
+              shifts=(0.0, 1800.0, 3600.0)):
     """Schedule fixed pointings in a block at ``settings.start``.
 
     Parameters
@@ -258,32 +259,49 @@ def reobserve(targets, telescope, settings, budget_s, *, summary=None, depth=1.0
         Summary the schedule starts from (the first epoch's plan summary).
     depth : float
         Exposure factor of this epoch.
+    shifts : sequence of float
+        Later starts (seconds after ``settings.start``) tried in turn while some
+        pointing cannot be observed whole (it sets too early in the block, or the
+        block is full); the schedule observing the most pointings whole is kept,
+        the earliest of equals.
 
     Returns
     -------
     Reobserved
     """
-    from ..schedule import schedule_plan
-
     pts = [_deeper(p, depth) for p in targets]
     base = dict(summary or {})
     base.update(time_used_s=float(sum(p.exposure_s for p in pts)), n_pointings=len(pts),
                 probability=float(sum(p.probability for p in pts)))
     plan = Plan(pointings=pts, summary=base)
-    budget = _seconds(budget_s) * depth
+    best = None
+    for shift in shifts:
+        s = settings if not shift else dataclasses.replace(
+            settings, start=settings.start + TimeDelta(_seconds(shift), format="sec"))
+        got = _fit(plan, telescope, s, _seconds(budget_s) * depth, max_extension)
+        n_whole = len(campaign_targets(got.plan))
+        if best is None or n_whole > best[0]:
+            best = (n_whole, got)
+        if n_whole == len(pts):
+            break
+    _finish(best[1].plan)
+    return best[1]
+
+
+def _fit(plan, telescope, settings, budget, max_extension):
+    """Schedule, lengthening the block (up to ``max_extension``) while pointings are cut for time."""
+    from ..schedule import schedule_plan
+
     limit = budget * (1 + max_extension)
-    extended = 0.0
+    first, extended = budget, 0.0
     while True:
         sched = schedule_plan(plan, telescope, settings, budget_s=budget)
-        left = sched.summary.get("left_out_pointings", [])
-        short = [x for x in left if x["reason"] == "budget spent"]
+        short = {x["name"] for x in sched.summary.get("left_out_pointings", []) if x["reason"] == "budget spent"}
         if not short or budget >= limit:
             break
-        need = sum(p.exposure_s for p in pts if p.name in {x["name"] for x in short})
-        new = min(limit, budget + max(need, 60.0))
-        extended += new - budget
-        budget = new
-    _finish(sched)
+        need = sum(p.exposure_s for p in plan.pointings if p.name in short)
+        budget = min(limit, budget + max(need, 60.0))
+    extended = budget - first
     return Reobserved(sched, budget, extended)
 
 

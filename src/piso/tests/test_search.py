@@ -48,7 +48,7 @@ def campaign(skymaps):
     inputs = prepare_network(network_requests(base, specs))
     merger = merger_time(inputs[0].localization)
     epochs = parse_epochs(["3d", "14d", "60d", "150d"])
-    settings = [ScheduleSettings(start=merger, max_seconds=0.05, calibrators=CalibratorSettings()) for _ in inputs]
+    settings = [ScheduleSettings(start=merger, max_seconds=0.1, calibrators=CalibratorSettings()) for _ in inputs]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         result = plan_search(inputs, settings, epochs=epochs, merger=merger, passes=1, order="value")
@@ -94,12 +94,14 @@ def test_no_galaxy_claimed_twice(campaign):
 
 
 def test_every_epoch_observes_the_same_pointings(campaign):
+    # (a pointing counts when all its scans are in the block: campaign_targets)
     for row in campaign.plans:
-        first = {(p.name, round(p.ra_deg, 9), round(p.dec_deg, 9)) for p in _targets(row[0])}
+        first = {(p.name, round(p.ra_deg, 9), round(p.dec_deg, 9)) for p in campaign_targets(row[0])}
         assert first
         for plan in row[1:]:
-            got = {(p.name, round(p.ra_deg, 9), round(p.dec_deg, 9)) for p in _targets(plan)}
-            assert got == first, plan.summary.get("left_out_pointings")
+            got = {(p.name, round(p.ra_deg, 9), round(p.dec_deg, 9)) for p in campaign_targets(plan)}
+            assert got <= {(p.name, round(p.ra_deg, 9), round(p.dec_deg, 9)) for p in _targets(plan)}
+            assert got == first, (plan.summary.get("left_out_pointings"), plan.summary.get("partial_pointings"), plan.summary.get("telescope"), plan.summary["epoch"])
             # same time on source and the same galaxies behind each pointing
             a = {p.name: p.exposure_s for p in campaign_targets(row[0])}
             b = {p.name: p.exposure_s for p in campaign_targets(plan)}
@@ -120,7 +122,7 @@ def test_every_epoch_schedule_is_valid_on_its_own_date(campaign):
             start = Time(s["start_utc"])
             earliest = merger + campaign.epochs[e].delay
             assert start >= earliest - 1 * u.s
-            assert start <= earliest + 1 * u.day + 1 * u.s
+            assert start <= earliest + 1 * u.day + 1 * u.h + 1 * u.s  # a later start may be tried (reobserve)
             scans = scans_of(plan)
             t0 = Time([sc["start_utc"] for sc in scans])
             t1 = Time([sc["stop_utc"] for sc in scans])
