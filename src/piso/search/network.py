@@ -13,9 +13,11 @@ Assignment (:func:`plan_network`)
        one is planned on the galaxies not claimed before it. Every order is tried
        for up to three telescopes (plans of a shared prefix are made once) and the
        best kept; with more, the order is decreasing independent probability.
-       Measured (``benchmarks/bench_network.py``): the order matters by a few per
-       cent and no simple rule found the best one (decreasing value was the worst
-       of the six orders on S230518h and S240422ed).
+       Measured (``benchmarks/bench_network.py``, VLA + MeerKAT + ATCA, 4 h each):
+       the order matters by up to 2.7 % and no simple rule found the best one
+       (decreasing value was the worst of the six orders on S230518h and within
+       0.1 % of the worst on S240422ed); improvement passes after the value order
+       recovered about half of the difference.
     3. Improvement: each telescope in turn is planned again on the galaxies
        the others have not claimed; the new plan is kept when the total
        probability covered grows. Repeated until a pass gains nothing (at most
