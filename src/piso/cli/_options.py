@@ -87,15 +87,21 @@ def check_args(args):
 def _check_frequency(args):
     """``--frequency`` must lie in the chosen band."""
     freq = _get(args, "frequency")
-    if not isinstance(freq, u.Quantity) or _get(args, "telescope") is None or _get(args, "band") is None:
+    if not isinstance(freq, u.Quantity) or not hasattr(args, "telescope") or _get(args, "band") is None:
         return
+    telescope, band_name = _get(args, "telescope") or "vla", args.band
+    if isinstance(telescope, (list, tuple)):  # piso plan --telescope NAME[:BAND[:TIME]] (repeatable)
+        if len(telescope) != 1:
+            return
+        name, _, rest = str(telescope[0]).partition(":")
+        telescope, band_name = name, rest.split(":")[0] or band_name
     try:
         from ..telescopes import get_telescope
 
-        band = get_telescope(args.telescope).band(args.band)
+        band = get_telescope(telescope).band(band_name)
     except PisoError:
         return  # the command itself reports an unknown telescope or band
     if not band.low <= freq <= band.high:
         raise PisoError(f"--frequency {freq.to(u.GHz):g} is outside band {band.name} of "
-                        f"{args.telescope} ({band.low.to(u.GHz):g} to {band.high.to(u.GHz):g}); "
+                        f"{telescope} ({band.low.to(u.GHz):g} to {band.high.to(u.GHz):g}); "
                         "give a frequency in the band or another --band")
