@@ -107,12 +107,22 @@ def clean_stale(path):
         if _owner_gone(tmp):
             tmp.unlink(missing_ok=True)
             n += 1
-    for new in folder.glob(f".*{NEW_SUFFIX}"):  # killed between create and lock: rare, and old
-        with contextlib.suppress(OSError):
-            if time.time() - new.stat().st_mtime > 600:
+    for new in folder.glob(f".*{NEW_SUFFIX}"):  # killed between create and lock: its pid is gone
+        with contextlib.suppress(OSError, ValueError):
+            if not _alive(int(new.name.rsplit(".", 2)[-2].split("-")[0])) or time.time() - new.stat().st_mtime > 600:
                 new.unlink()
                 n += 1
     return n
+
+
+def _alive(pid):
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
 
 
 def check_targets(paths, *, force=False):

@@ -445,7 +445,8 @@ def test_pair_is_written_whole_or_not_at_all(tmp_path):
     forked(killed_after_first_link)
     assert a.exists() and not b.exists()  # the state the kill left
     forked(lambda: (fileio._write_tmp(tmp_path / "other.ecsv", "x"), os.kill(os.getpid(), signal.SIGKILL)))
-    assert len(tree(tmp_path)) == 5  # a (and its temp file), the record, b's temp file, the other's
+    (tmp_path / ".plan.json.4194305-00ff00ff.piso-new").write_text("")  # killed before its lock (dead pid)
+    assert len(tree(tmp_path)) == 6  # a (and its temp file), the record, b's temp file, the other's, that
     with pytest.raises(PisoError, match="exists"):  # what piso plan does first: finish, sweep, refuse
         fileio.check_targets([a, b])
     assert tree(tmp_path) == [a.name, b.name] and (a.read_text(), b.read_text()) == ("A", "B")
