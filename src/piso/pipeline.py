@@ -52,14 +52,18 @@ class PlanRequest:
     """Power level at which the beam is cut (the paper: 10 %)."""
     time_budget: u.Quantity = 7.5 * u.h
     """Time on source available (the paper's T_ToO)."""
-    reference_time: u.Quantity = 240 * u.s
-    """Time that reaches the luminosity limit on axis at ``reference_distance``."""
+    reference_time: u.Quantity | None = None
+    """Time that reaches the luminosity limit on axis at ``reference_distance``; overrides the
+    luminosity limit. Default: from ``luminosity`` and the band's sensitivity (240 s on the VLA at S band)."""
     reference_distance: u.Quantity = 200 * u.Mpc
     """Distance at which ``reference_time`` reaches the limit."""
     luminosity: u.Quantity | None = None
-    """Limiting spectral luminosity; with ``snr``, derives the reference time from the band's sensitivity."""
+    """Limiting spectral luminosity at 3 GHz (default: the paper's, 3.83e27 erg/s/Hz); with ``snr``
+    and ``spectral_index`` it gives the reference time from the band's sensitivity."""
     snr: float = 4.0
     """Detection threshold (sigma) used with ``luminosity``."""
+    spectral_index: float = -0.7
+    """Afterglow spectral index alpha (S ∝ nu^alpha) scaling ``luminosity`` from 3 GHz to the band."""
     cap: u.Quantity | None = None
     """Longest time for one pointing (default: none beyond the budget)."""
     min_exposure: u.Quantity = 60 * u.s
@@ -111,16 +115,46 @@ def _beam(request, telescope):
 
 
 def _exposure(request, telescope):
+    """The time model: ``reference_time`` if given, else the luminosity limit through the band's
+    sensitivity (radiometer equation; :meth:`ExposureModel.for_band`)."""
     kwargs = dict(cap=request.cap, minimum=request.min_exposure)
-    if request.luminosity is not None:
-        band = telescope.band(request.band)
-        if band.rms_sqrt_time is None:
-            raise PisoError(f"--luminosity: no sensitivity is known for {telescope.name} band "
-                            f"{band.name}; give --ref-time and --ref-distance instead")
-        return ExposureModel.from_sensitivity(band.rms_sqrt_time, request.luminosity, request.snr,
-                                              reference_distance=request.reference_distance, **kwargs)
-    return ExposureModel(reference_time=request.reference_time,
-                         reference_distance=request.reference_distance, **kwargs)
+    if request.reference_time is not None:
+        return ExposureModel(reference_time=request.reference_time,
+                             reference_distance=request.reference_distance, **kwargs)
+    from .exposure import PAPER_LUMINOSITY
+
+    band = telescope.band(request.band)
+    if band.rms_sqrt_time is None:
+        raise PisoError(f"no sensitivity is known for {telescope.name} band {band.name} (no rms_sqrt_time "
+                        "in its profile); give --ref-time and --ref-distance")
+    lum = PAPER_LUMINOSITY if request.luminosity is None else request.luminosity
+    return ExposureModel.for_band(band, lum, request.snr, request.spectral_index,
+                                  reference_distance=request.reference_distance,
+                                  frequency=request.frequency, **kwargs)
+
+
+def _limit(inputs):
+    """How the reference time was set, with the source tag of the sensitivity used."""
+    from .exposure import PAPER_FREQUENCY, PAPER_LUMINOSITY, luminosity_at
+
+    r = inputs.request
+    if r.reference_time is not None:
+        return {"reference_time_from": "given (--ref-time)"}
+    band = inputs.telescope.band(r.band)
+    lum = PAPER_LUMINOSITY if r.luminosity is None else r.luminosity
+    freq = band.frequency if r.frequency is None else r.frequency
+    rms = band.rms(inputs.exposure.reference_time)
+    return {
+        "reference_time_from": "luminosity limit and band sensitivity",
+        "luminosity_erg_s_hz": float(lum.to_value(u.erg / u.s / u.Hz)),
+        "luminosity_frequency_ghz": float(PAPER_FREQUENCY.to_value(u.GHz)),
+        "spectral_index": float(r.spectral_index),
+        "luminosity_at_band_erg_s_hz": float(luminosity_at(freq, lum, r.spectral_index).to_value(u.erg / u.s / u.Hz)),
+        "snr": float(r.snr),
+        "rms_sqrt_time_ujy_s05": float(band.rms_sqrt_time.to_value(u.uJy * u.s**0.5)),
+        "rms_at_reference_time_ujy": float(rms.to_value(u.uJy)),
+        "sensitivity_source": band.sources.get("rms_sqrt_time", "untagged"),
+    }
 
 
 def prepare(request: PlanRequest) -> Inputs:
@@ -221,6 +255,7 @@ def _settings(inputs):
         "frequency_ghz": float(inputs.beam.frequency.to_value(u.GHz)),
         "reference_time_s": q(inputs.exposure.reference_time, u.s),
         "reference_distance_mpc": q(inputs.exposure.reference_distance, u.Mpc),
+        "limit": _limit(inputs),
         "cap_s": q(r.cap, u.s), "min_exposure_s": q(r.min_exposure, u.s),
         "objective": r.objective, "claim": r.claim,
         "shift_radius_arcmin": float(inputs.search.shift_arcmin),

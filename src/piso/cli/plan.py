@@ -16,8 +16,10 @@ place primary beams (cut at a power point) to trade probability against integrat
 time, and choose beams until the time budget is spent.
 
 Each galaxy a pointing claims is reached to the limiting luminosity: its time is
-t = t_ref (d / d_ref)^4 / b(offset)^2 (default: 240 s reaches the limit at 200 Mpc on
-axis, the paper's VLA S-band setup: 20 uJy rms, 4 sigma).
+t = t_ref (d / d_ref)^4 / b(offset)^2. One physical limit for every telescope: t_ref reaches
+the paper's luminosity (4 sigma of 20 uJy at 200 Mpc, 3.83e27 erg/s/Hz at 3 GHz), scaled to
+the band with --spectral-index, with the band's own sensitivity: 240 s on the VLA at S band,
+its own t_ref on every other band (printed with its source tag).
 
 examples:
   piso plan --example
@@ -54,14 +56,18 @@ def add_parser(sub):
     e = p.add_argument_group("time")
     e.add_argument("--time", type=quantity(u.s, "--time"), default="7.5h",
                    help="time on source available (target-of-opportunity time)")
-    e.add_argument("--ref-time", type=quantity(u.s, "--ref-time"), default="240s",
-                   help="time that reaches the luminosity limit on axis at --ref-distance")
+    e.add_argument("--ref-time", type=quantity(u.s, "--ref-time"),
+                   help="time that reaches the limit on axis at --ref-distance (overrides the luminosity "
+                        "limit; default: from --luminosity and the band's sensitivity, 240 s on the VLA at S)")
     e.add_argument("--ref-distance", type=quantity(u.Mpc, "--ref-distance"), default="200Mpc",
                    help="distance at which --ref-time reaches the limit")
     e.add_argument("--luminosity", type=quantity(u.erg / u.s / u.Hz, "--luminosity"),
-                   help="limiting luminosity (e.g. 3.8e27erg/s/Hz): the reference time then comes "
+                   help="limiting luminosity at 3 GHz (default: the paper's 3.83e27erg/s/Hz, 4 x 20 uJy at "
+                        "200 Mpc); scaled to the band with --spectral-index, it gives the reference time "
                         "from the band's sensitivity and --snr")
     e.add_argument("--snr", type=float, default=4.0, help="detection threshold (sigma) with --luminosity")
+    e.add_argument("--spectral-index", type=float, default=-0.7,
+                   help="afterglow spectral index alpha (S ~ nu^alpha) from 3 GHz to the band")
     e.add_argument("--cap", type=quantity(u.s, "--cap"), help="longest time for one pointing, e.g. 30min")
     e.add_argument("--min-exposure", type=quantity(u.s, "--min-exposure"), default="60s",
                    help="shortest scan")
@@ -122,7 +128,8 @@ def request_from_args(args):
         skymap=skymap, catalog=catalog, columns=columns, telescope=args.telescope, band=args.band,
         frequency=args.frequency, beam=args.beam, cutoff=args.cutoff, time_budget=args.time,
         reference_time=args.ref_time, reference_distance=args.ref_distance,
-        luminosity=args.luminosity, snr=args.snr, cap=args.cap, min_exposure=args.min_exposure,
+        luminosity=args.luminosity, snr=args.snr, spectral_index=args.spectral_index,
+        cap=args.cap, min_exposure=args.min_exposure,
         weight=args.weight, missing=args.missing_weight, level=args.level,
         distance_range=tuple(args.distance_range) if args.distance_range else None,
         objective=args.objective, claim=args.claim, shift_radius=args.shift_radius)
@@ -156,6 +163,7 @@ def run(args):
             raise PisoError(f"folder {path.parent} does not exist (for {path})")
     inputs = prepare(request_from_args(args))
     out = sys.stdout
+    print(limit_line(inputs), file=out)
     if args.no_schedule:
         plans = {m: run_method(inputs, m) for m in methods}
     else:
@@ -188,6 +196,26 @@ def run(args):
     for written in write_files(texts, force=args.force):
         print(f"wrote {written}", file=out)
     return 0
+
+
+def limit_line(inputs):
+    """One line: the reference time, how it was set and the source tag of the sensitivity."""
+    e, r = inputs.exposure, inputs.request
+    head = (f"# limit: t_ref = {e.reference_time.to_value(u.s):.1f} s at "
+            f"{e.reference_distance.to_value(u.Mpc):g} Mpc on axis ({inputs.telescope.name} {r.band})")
+    lim = _limit_of(inputs)
+    if "luminosity_erg_s_hz" not in lim:
+        return head + ", given by --ref-time"
+    return (head + f": L = {lim['luminosity_erg_s_hz']:.3g} erg/s/Hz at 3 GHz, alpha {lim['spectral_index']:g}"
+            f" -> {lim['luminosity_at_band_erg_s_hz']:.3g} at the band, {lim['snr']:g} sigma of "
+            f"{lim['rms_at_reference_time_ujy']:.1f} uJy ({lim['rms_sqrt_time_ujy_s05']:g} uJy s^1/2: "
+            f"{lim['sensitivity_source']})")
+
+
+def _limit_of(inputs):
+    from ..pipeline import _limit
+
+    return _limit(inputs)
 
 
 def _exports(pairs, methods, no_schedule):

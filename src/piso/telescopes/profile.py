@@ -40,6 +40,8 @@ brackets, strings such as ``"40 deg/min"`` may carry any convertible unit)::
     high = 4.0                        # [GHz]
     beam_model = "vla"                # a model name for piso.beams.get_beam
     rms_sqrt_time = 261               # [uJy s^(1/2)], optional
+    setup_mhz = [5500, 9000]          # [MHz], optional: the correlator set-up the observatory's
+                                      # tools take (ATCA CABB Freq-1/Freq-2)
     sources = { rms_sqrt_time = "[E] FACTS 1.3" }
 """
 
@@ -100,6 +102,10 @@ class Band:
 
     sources: dict[str, str] = field(default_factory=dict)
     """Source tag of each field that has one, e.g. ``{"rms_sqrt_time": "[E] ..."}``."""
+
+    setup_mhz: tuple[float, ...] | None = None
+    """Correlator/IF centre frequencies (MHz) as the observatory's tools name them, e.g.
+    ``(5500.0, 9000.0)`` for the ATCA 4 cm CABB set-up; ``None`` if the profile has none."""
 
     telescope: str = ""
     """Name of the telescope the band belongs to (for messages)."""
@@ -360,8 +366,15 @@ def _band(name, data, where, telescope) -> Band:
     rms = _quantity(data, "rms_sqrt_time", RMS_SQRT_TIME_UNIT, where, required=False)
     if rms is not None and rms.value <= 0:
         raise PisoError(f"{where}: field 'rms_sqrt_time' must be positive")
+    setup = data.get("setup_mhz")
+    if setup is not None:
+        if (not isinstance(setup, list) or not setup
+                or not all(isinstance(f, (int, float)) and not isinstance(f, bool) and f > 0 for f in setup)):
+            raise PisoError(f"{where}: field 'setup_mhz' must be a list of positive numbers (MHz)")
+        setup = tuple(float(f) for f in setup)
     return Band(
         name=str(name),
+        setup_mhz=setup,
         frequency=freq,
         low=low,
         high=high,

@@ -71,13 +71,24 @@ def test_meerkat_and_atca_unverified_fields():
 
 
 def test_paper_vla_setting_recovered():
-    """20 µJy in 240 s (the paper) vs. the [E] figure: 16.8 µJy in 240 s."""
+    """The VLA S band carries the paper's 20 µJy in 240 s (FACTS 1.3's thermal [E] figure is 16.8)."""
     s = get_telescope("vla").band("S")
-    assert s.rms(240 * u.s).to_value(u.uJy) == pytest.approx(16.8, abs=0.1)
-    assert s.time_to_rms("16.8 uJy").to_value(u.s) == pytest.approx(240, rel=0.01)
-    assert s.time_to_rms(20 * u.uJy).to_value(u.s) == pytest.approx(170, rel=0.01)
+    assert s.rms(240 * u.s).to_value(u.uJy) == pytest.approx(20.0, abs=1e-3)
+    assert s.time_to_rms(20 * u.uJy).to_value(u.s) == pytest.approx(240, rel=1e-5)
+    assert "16.8" in s.sources["rms_sqrt_time"] and "bands.S.rms_sqrt_time" in get_telescope("vla").unverified
     t = np.array([60.0, 600.0]) * u.s
     assert np.allclose(s.time_to_rms(s.rms(t)), t)
+
+
+def test_atca_bands_as_users_name_them():
+    """16cm, 4cm (5500/9000), 15mm, 7mm, 3mm with their CABB set-ups; C and X single-frequency."""
+    atca = get_telescope("atca")
+    assert atca.band("4cm").setup_mhz == (5500.0, 9000.0)
+    assert atca.band("16cm").setup_mhz == (2100.0, 2100.0)
+    for name in ("15mm", "7mm", "3mm"):
+        lo, hi = atca.band(name).low.to_value(u.MHz), atca.band(name).high.to_value(u.MHz)
+        assert all(lo <= f <= hi for f in atca.band(name).setup_mhz)
+    assert atca.band("C").setup_mhz == (5500.0, 5500.0)
 
 
 def test_band_lookup_and_errors():
@@ -85,7 +96,7 @@ def test_band_lookup_and_errors():
     assert vla.band("ku") is vla.bands["Ku"]
     with pytest.raises(PisoError, match="bands are: L, S, C"):
         vla.band("P")
-    uhf = get_telescope("meerkat").band("UHF")
+    uhf = get_telescope("meerkat").band("S")
     with pytest.raises(PisoError, match="no sensitivity"):
         uhf.rms(60 * u.s)
     with pytest.raises(PisoError, match="unknown telescope 'alma'"):
