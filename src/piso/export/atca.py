@@ -9,15 +9,18 @@ differs from the previous scan.
   PISO exposures are times on source (slews are accounted separately), so Dwell keeps the
   integration the planner asked for; ``Normal`` would eat the slew out of it.
 * ``ScanLength`` is ``HH:MM:SS``, the exposure rounded up to whole seconds.
-* ``CalCode=C`` for calibrators (every kind but ``target``), blank for targets.
+* ``CalCode=C`` for calibrators (every kind but ``target``), blank for targets, written on
+  **every** scan: ``cabb_scheduler`` (and so the ATCA web scheduler) does not carry CalCode over
+  from the previous scan, so a calibrator after a calibrator would otherwise read back as a target.
 * RA ``hh:mm:ss.ss`` and Dec ``dd:mm:ss.s`` (no ``+`` for north) as in the example: rounding
   errors are at most 0.075 arcsec in RA (0.005 s of time) and 0.05 arcsec in Dec.
-* ``Freq-1``/``Freq-2`` (MHz) come from ``meta['frequency_mhz']`` (one value for both, or a
-  pair); without it, the band's usual CABB centres: 16cm 2100/2100, 4cm 5500/9000.
-* ``Project`` is ``meta['project']`` (default ``C999``, the library's), ``Observer``
-  ``meta['observer']``, ``Date`` the plan's UTC date (dd/mm/yyyy; else the library default).
-  ``Time`` stays ``00:00:00`` (``TimeCode=LST``), the library default: every later scan
-  inherits it, so a real time could make caobs hold each scan for it.
+* ``Freq-1``/``Freq-2`` (MHz): ``meta['setup_mhz']`` if given, else the band's CABB set-up from
+  the ATCA profile as ATCA users name the bands (16cm 2100/2100, 4cm 5500/9000, C 5500/5500,
+  X 9000/9000, 15mm 17000/19000, 7mm 33000/35000, 3mm 93000/95000), else ``meta['frequency_mhz']``.
+* ``Project`` is ``meta['project']`` (default ``C999``, the library's placeholder; ``piso plan
+  --project``), ``Observer`` ``meta['observer']``, ``Date`` the plan's UTC date (dd/mm/yyyy; else
+  the library default). ``Time`` stays ``00:00:00`` (``TimeCode=LST``), the library default: every
+  later scan inherits it, so a real time could make caobs hold each scan for it.
 * ``Comment`` carries the event and the scan kind (and, on the first scan, the planned LST
   start, for the observer).
 
@@ -43,7 +46,6 @@ from ._common import (
 )
 
 MAX_NAME = 10
-DEFAULT_FREQ_MHZ = {"16cm": (2100, 2100), "4cm": (5500, 9000)}
 
 #: Keys of a first block, in cabb_scheduler's order.
 KEYS = (
@@ -58,16 +60,23 @@ KEYS = (
 
 def frequencies(meta):
     """(Freq-1, Freq-2) in MHz from ``meta``; see the module docstring."""
-    freq = meta.get("frequency_mhz")
+    setup = meta.get("setup_mhz")
+    if setup is None:
+        band = str(meta.get("band") or "").strip()
+        try:
+            from ..telescopes import get_telescope
+
+            setup = get_telescope("atca").band(band).setup_mhz if band else None
+        except PisoError:
+            setup = None
+    freq = setup if setup is not None else meta.get("frequency_mhz")
     if freq is not None:
         pair = list(freq) if isinstance(freq, (list, tuple)) else [freq, freq]
         if len(pair) != 2 or not all(math.isfinite(float(f)) and float(f) > 0 for f in pair):
-            raise PisoError(f"atca-sched: frequency_mhz {freq!r} must be one or two positive numbers")
+            raise PisoError(f"atca-sched: frequency set-up {freq!r} must be one or two positive numbers (MHz)")
         return tuple(int(round(float(f))) for f in pair)
-    band = str(meta.get("band") or "").strip().lower()
-    if band not in DEFAULT_FREQ_MHZ:
-        raise PisoError(f"atca-sched: no frequency_mhz in the schedule and no default for band {meta.get('band')!r}")
-    return DEFAULT_FREQ_MHZ[band]
+    raise PisoError(f"atca-sched: no frequency set-up for band {meta.get('band')!r} (bands: 16cm, 4cm, C, X, "
+                    "15mm, 7mm, 3mm) and no frequency_mhz in the schedule")
 
 
 def scans(schedule):
@@ -120,15 +129,26 @@ def scans(schedule):
     return out
 
 
-def render(schedule):
-    """The ``.sch`` text of ``schedule``."""
+ALWAYS = ("Source", "CalCode", "ScanLength", "ScanType")
+"""Keys written on every scan (cabb_scheduler does not copy CalCode from the previous scan)."""
+
+
+def render_scans(scans_):
+    """``.sch`` text of full scans: the first block in full, later ones with the changed keys
+    (and :data:`ALWAYS`)."""
     lines, previous = [], None
-    for scan in scans(schedule):
+    for scan in scans_:
         lines.append("$SCAN*V5")
-        lines += [f"{k}={v}" for k, v in scan.items() if previous is None or previous[k] != v]
+        lines += [f"{k}={v}" for k, v in scan.items()
+                  if previous is None or previous[k] != v or k in ALWAYS]
         lines.append("$SCANEND")
         previous = scan
     return "\n".join(lines) + "\n\n"  # cabb_scheduler ends the file with a blank line
+
+
+def render(schedule):
+    """The ``.sch`` text of ``schedule``."""
+    return render_scans(scans(schedule))
 
 
 def files(schedule, path):

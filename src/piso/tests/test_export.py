@@ -15,6 +15,7 @@ from astropy.table import Table
 from hypothesis import given, settings, strategies as st
 
 from piso.errors import PisoError
+from piso.slew import SlewModel, great_circle_deg
 from piso.export import FORMATS, atca, atca_mosaic, example_schedule, export_schedule, meerkat, tables, vla
 
 EXAMPLES = Path(__file__).resolve().parents[4] / "shared" / "reference" / "telescopes" / "examples"
@@ -161,8 +162,11 @@ def test_astrokat_keys_match_the_example():
 def test_astrokat_durations_and_cadence():
     sched = example_schedule("meerkat")
     doc = yaml.safe_load(meerkat.render_obsfile(sched))
-    # Total = first slew + first start to last stop; equals exposures + slews here.
-    assert doc["durations"]["obs_duration"] == math.ceil(sum(sched["exposure_s"]) + sum(sched["slew_s"]))
+    # Total = first slew + first start to last stop (exposures + slews here), and astrokat's margin:
+    # its 45 s first slew, 3 s initialisation and per-scan slew overheads.
+    margin = meerkat.astrokat_margin(sched)
+    assert margin >= 45 + 3 + 4 * len(sched)
+    assert doc["durations"]["obs_duration"] == math.ceil(sum(sched["exposure_s"]) + sum(sched["slew_s"]) + margin)
     lines = [parse_target_line(t) for t in doc["observation_loop"][0]["target_list"]]
     assert len(lines) == len(sched) and "cadence" not in "".join(map(str, lines))
     sched.meta["cadence_s"] = 1200
@@ -177,7 +181,7 @@ def test_astrokat_durations_and_cadence():
 def test_astrokat_target_lines_and_catalogue_round_trip(rows):
     sched = make_schedule([r[:2] for r in rows], [r[2] for r in rows], [r[3] for r in rows], "meerkat", "L")
     doc = yaml.safe_load(meerkat.render_obsfile(sched))
-    tags = {"target": "target", "phase": "gaincal", "flux": "fluxcal", "bandpass": "bpcal"}
+    tags = {"target": "target", "phase": "gaincal", "flux": "bpcal fluxcal delaycal", "bandpass": "bpcal delaycal"}
     lines = doc["observation_loop"][0]["target_list"]
     assert len(lines) == len(sched)
     for line, (ra, dec, kind, t) in zip(lines, rows):
@@ -193,7 +197,7 @@ def test_astrokat_target_lines_and_catalogue_round_trip(rows):
     n_targets = 0
     for line, (ra, dec, kind, _) in zip(catalogue, rows):
         name, tag, ra_text, dec_text = (f.strip() for f in line.split(","))
-        assert tag.split() == ["radec", tags[kind]]
+        assert tag.split() == ["radec"] + tags[kind].split()
         assert max(coord_error_arcsec(ra_text, dec_text, ra, dec)) <= TOL_ARCSEC
         n_targets += kind == "target"
     assert sum(ln.split(",")[1].split()[1] == "target" for ln in catalogue) == n_targets
@@ -241,7 +245,7 @@ def replay(blocks):
     state, scans = {}, []
     for i, block in enumerate(blocks):
         for key, value in block:
-            if i > 0:
+            if i > 0 and key not in atca.ALWAYS:
                 assert state[key] != value, f"block {i} repeats unchanged {key}"
             state[key] = value
         scans.append(dict(state))
@@ -283,7 +287,7 @@ def test_sch_replay_reconstructs_every_scan(rows):
 
 
 def test_sch_needs_a_frequency():
-    sched = make_schedule([(10, -30)], telescope="atca", band="3mm")
+    sched = make_schedule([(10, -30)], telescope="atca", band="20cm")
     with pytest.raises(PisoError, match="frequency"):
         atca.render(sched)
     sched.meta["frequency_mhz"] = [5500, 9000]
@@ -316,14 +320,24 @@ def test_mos_offsets_reconstruct_targets(rows):
     sched = make_schedule([r[:2] for r in rows], kinds, [r[3] for r in rows], "atca", "16cm")
     (ra0, dec0), mos = parse_mos(atca_mosaic.render(sched))
     targets = [(r[0], r[1], r[3]) for r, k in zip(rows, kinds) if k == "target"]
+    after_cal = [i == 0 or kinds[i - 1] != "target" for i, k in enumerate(kinds) if k == "target"]
     assert len(mos) == len(targets)
-    for (dra, ddec, n, name), (ra, dec, t) in zip(mos, targets):
+    model = SlewModel.from_telescope("atca")
+    prev = None
+    for i, ((dra, ddec, n, name), (ra, dec, t)) in enumerate(zip(mos, targets)):
         # A coordinate offset: RA = RA_ref + d(RA), no cos(dec).
         assert abs(((ra0 + dra) - ra + 180) % 360 - 180) * 3600 <= TOL_ARCSEC
         assert abs(dec0 + ddec - dec) * 3600 <= TOL_ARCSEC
-        assert n == max(1, math.ceil(t / 10 - 1e-9))
-        assert 1 <= len(name) <= 9
+        # cycles cover the time on source and the drive from the previous field (no times here:
+        # the separation on both axes, ATCA rates and acceleration)
+        # (after a calibrator scan: the plan's slew from it, none in this schedule)
+        sep = 0.0 if after_cal[i] else great_circle_deg(prev[0], prev[1], ra, dec)
+        drive = 0.0 if after_cal[i] else model.move_time(sep, sep)
+        assert n == max(1, math.ceil((t + drive) / 10 - 1e-9))
+        assert 1 <= len(name) <= 9 and name.endswith(f"_{i + 1}")  # NAME_n, as MIRIAD uvsplit wants
+        prev = (ra, dec)
     assert len({m[3] for m in mos}) == len(mos)
+    assert len({m[3].rsplit("_", 1)[0] for m in mos}) == 1
     assert mos[0][:2] == (0.0, 0.0)
 
 
@@ -332,7 +346,8 @@ def test_mos_wraps_ra_across_zero_and_uses_cycle_time():
     sched["exposure_s"] = [600, 601]
     _, mos = parse_mos(atca_mosaic.render(sched))
     assert mos[1][0] == pytest.approx(0.02, abs=1e-6)
-    assert [m[2] for m in mos] == [30, 31]
+    drive = SlewModel.from_telescope("atca").move_time(0.02 * np.cos(np.radians(10)), 0.02 * np.cos(np.radians(10)))
+    assert [m[2] for m in mos] == [30, math.ceil((601 + drive) / 20)]
 
 
 @pytest.mark.parametrize("name", ["S250101A.mos", "plan.MOS", "plan.txt", "plan"])
