@@ -101,6 +101,11 @@ def add_parser(sub):
     o.add_argument("--export", nargs=2, action="append", metavar=("FORMAT", "PATH"), default=[],
                    help="also write the schedule for the telescope: vla-opt (SCT source list), "
                         "meerkat-astrokat (YAML + CSV), atca-sched (.sch), atca-mosaic (.mos), csv, json, ecsv")
+    o.add_argument("--project", help="project code written into the telescope files (e.g. ATCA C3456; "
+                   "default: the format's placeholder)")
+    o.add_argument("--observer", help="observer name written into the telescope files")
+    o.add_argument("--event-name", help="event name in the plan and the telescope files (default: the "
+                   "superevent id in the sky map's file name or header, e.g. S230518h)")
     o.add_argument("--force", action="store_true", help="overwrite existing output files")
     o.add_argument("-q", "--quiet", action="store_true", help="print only the summary")
     p.set_defaults(run=run)
@@ -156,7 +161,12 @@ def run(args):
     methods = ["piso", "ranked"] if args.method == "both" else [args.method]
     outputs = _outputs(args.output, methods)
     exports = _exports(args.export, methods, args.no_schedule)
-    for path in list(outputs.values()) + [p for _, p in exports]:  # refuse before the work, not after
+    from ..export import check_distinct_paths
+
+    written = check_distinct_paths([(f"-o {p}", [p]) for p in outputs.values()] + [
+        (f"--export {fmt} {path}" + (" (ranked plan)" if m == "ranked" else ""), files)
+        for m, fmt, path, files in exports])
+    for path in written:  # refuse before the work, not after
         if path.exists() and not args.force:
             raise PisoError(f"{path} exists; use --force to overwrite")
         if not path.parent.is_dir():
@@ -176,6 +186,10 @@ def run(args):
         settings = ScheduleSettings(start=start, slew_in_budget=args.slew_in_budget, order_by=args.order_by,
                                     calibrators=settings_from_args(args))
         plans = {m: observe(inputs, m, settings) for m in methods}
+    from ..export import event_name
+
+    for m in methods:
+        plans[m].summary["event"] = args.event_name or event_name(inputs.request.skymap, inputs.localization.meta)
     for m in methods:
         if not args.quiet:
             print_plan(plans[m], out, pointings=True, summary=len(methods) == 1)
@@ -188,9 +202,11 @@ def run(args):
     if exports:
         from ..export import render_schedule, schedule_table
 
-        table = schedule_table(plans[methods[0]])
-        for fmt, path in exports:
-            texts.update(render_schedule(table, fmt, path))
+        tables = {m: schedule_table(plans[m]) for m in methods}
+        for t in tables.values():
+            t.meta.update({k: v for k, v in (("project", args.project), ("observer", args.observer)) if v})
+        for m, fmt, path, _ in exports:
+            texts.update(render_schedule(tables[m], fmt, path))
     for m, path in outputs.items():
         texts[path] = plans[m].to_json() if path.suffix.lower() == ".json" else plans[m].to_ecsv()
     for written in write_files(texts, force=args.force):
@@ -219,9 +235,11 @@ def _limit_of(inputs):
 
 
 def _exports(pairs, methods, no_schedule):
+    """(method, format, path, files written) per export; with --method both the ranked plan's
+    go to NAME.ranked.SUFFIX."""
     from pathlib import Path
 
-    from ..export import FORMATS
+    from ..export import FORMATS, export_paths
 
     out = []
     for fmt, path in pairs:
@@ -229,5 +247,8 @@ def _exports(pairs, methods, no_schedule):
             raise PisoError(f"--export: unknown format {fmt!r}; choose from {', '.join(sorted(FORMATS))}")
         if no_schedule and fmt not in ("csv", "json", "ecsv"):
             raise PisoError(f"--export {fmt} needs a schedule: drop --no-schedule")
-        out.append((fmt, Path(path)))
+        path = Path(path)
+        for m in methods:
+            p = path if m == methods[0] else path.with_name(f"{path.stem}.{m}{path.suffix}")
+            out.append((m, fmt, p, export_paths(fmt, p)))
     return out

@@ -23,6 +23,7 @@ Files are never overwritten unless ``force=True``, and are written atomically (a
 file in the same folder, then ``os.replace``).
 """
 
+import re
 from datetime import datetime, timedelta, timezone
 from pathlib import Path
 
@@ -34,7 +35,8 @@ from . import atca, atca_mosaic, meerkat, tables, vla
 from ..fileio import write_files
 from ._common import gmst_hours
 
-__all__ = ["FORMATS", "export_schedule", "render_schedule", "example_schedule", "schedule_table"]
+__all__ = ["FORMATS", "export_schedule", "render_schedule", "example_schedule", "schedule_table",
+           "export_paths", "check_distinct_paths", "event_name", "distinct_names"]
 
 FORMATS = frozenset({"vla-opt", "meerkat-astrokat", "atca-sched", "atca-mosaic", "csv", "json", "ecsv"})
 
@@ -68,6 +70,85 @@ def export_schedule(schedule, fmt, path, *, force=False):
     return write_files(render_schedule(schedule, fmt, path), force=force)
 
 
+def export_paths(fmt, path):
+    """The files format ``fmt`` writes for ``path`` (checked before anything is planned).
+
+    Raises
+    ------
+    PisoError
+        Unknown format, or a path the format refuses (a ``.csv`` for ``meerkat-astrokat``, a
+        mosaic name that is not lowercase ``.mos``).
+    """
+    path = Path(path)
+    if fmt == "meerkat-astrokat":
+        return list(meerkat.paths(path))
+    if fmt == "atca-mosaic":
+        return list(atca_mosaic.files_paths(path))
+    if fmt not in FORMATS:
+        raise PisoError(f"unknown export format {fmt!r}; choose one of: {', '.join(sorted(FORMATS))}")
+    return [path]
+
+
+def check_distinct_paths(outputs):
+    """All files of one run, after checking that no two outputs land on the same path.
+
+    Parameters
+    ----------
+    outputs : list of (str, list of Path)
+        What asks for the files (e.g. ``"--export csv x.csv"``) and the files it writes.
+
+    Raises
+    ------
+    PisoError
+        Two outputs (or one output's two files) on one path; nothing has been written.
+    """
+    import os
+
+    seen, out = {}, []
+    for what, files in outputs:
+        for f in files:
+            key = os.path.normcase(os.path.abspath(f))
+            if key in seen:
+                other = seen[key]
+                raise PisoError(f"{f}: {other} and {what} would both write this file; give them different names"
+                                if other != what else f"{f}: {what} would write this file twice")
+            seen[key] = what
+            out.append(Path(f))
+    return out
+
+
+_SUPEREVENT = re.compile(r"(?<![A-Za-z0-9])(M?S\d{6})([a-z]+)")
+_GW = re.compile(r"(?<![A-Za-z0-9])(GW\d{6}(?:_\d{6})?)(?![0-9])")
+_PIPELINE_WORDS = ("bayestar", "lalinference", "bilby", "olib", "cwb", "mly", "skymap", "initial", "update",
+                   "preliminary", "retraction", "multiorder", "publication", "posterior", "combined", "gstlal",
+                   "pycbc", "mbta", "spiir", "fits")
+
+
+def _superevent_in(text):
+    text = str(text or "")
+    m = _GW.search(text)
+    if m:
+        return m.group(1)
+    for m in _SUPEREVENT.finditer(text):
+        letters = m.group(2)
+        for word in _PIPELINE_WORDS:
+            if word in letters:
+                letters = letters[:letters.index(word)]
+        if 1 <= len(letters) <= 3:
+            return m.group(1) + letters
+    return None
+
+
+def event_name(skymap, meta=None):
+    """The event's name: the superevent id (``S230518h``, ``MS181101ab``, ``GW170817``) in the
+    sky map's file name, else in its header (``OBJECT``), else the header's id, else the file stem."""
+    meta = meta or {}
+    objid = str(meta.get("objid", "") or "").strip()
+    name = Path(str(skymap)).name
+    return (_superevent_in(name) or _superevent_in(objid) or objid
+            or name.split(".")[0])
+
+
 def render_schedule(schedule, fmt, path):
     """The files ``export_schedule`` would write, as ``{path: text}``, without writing them.
 
@@ -77,6 +158,8 @@ def render_schedule(schedule, fmt, path):
         As :func:`export_schedule`, except for existing files.
     """
     path = Path(path)
+    if str(schedule.meta.get("method", "")).lower() == "ranked":
+        schedule = distinct_names(schedule)
     if fmt == "vla-opt":
         return vla.files(schedule, path)
     if fmt == "meerkat-astrokat":
@@ -93,6 +176,17 @@ def render_schedule(schedule, fmt, path):
 # Site longitudes (deg E) for the example's LSTs (FACTS section 0).
 _LONGITUDE = {"vla": -107.61828, "meerkat": 21.44389, "atca": 149.55014, "ugmrt": 74.0499}
 _BAND = {"vla": ("S", 3000.0), "meerkat": ("L", 1284.0), "atca": ("16cm", 2100.0), "ugmrt": ("band5", 1260.0)}
+
+
+def distinct_names(schedule, prefix="R"):
+    """A copy of a ranked plan's schedule whose targets are ``R001``... (the PISO plan's are
+    ``P001``...), so that the two plans of ``--method both`` never share a target name."""
+    out = schedule.copy()
+    names = [str(n) for n in out["name"]]
+    kinds_ = [str(k) for k in out["kind"]]
+    new = [prefix + n[1:] if k == "target" and re.fullmatch(r"P\d+", n) else n for n, k in zip(names, kinds_)]
+    out.replace_column("name", new)
+    return out
 
 
 def example_schedule(telescope="vla", *, scheduled=True):

@@ -179,6 +179,12 @@ def write(schedule, path, *, force=False):
     return write_files(files(schedule, path), force=force)
 
 
+def files_paths(path):
+    """The ``.mos`` and the ``.sch`` beside it (the name is checked)."""
+    check_path(path)
+    return Path(path), Path(path).with_suffix(".sch")
+
+
 def files(schedule, path):
     """``{path: text}`` of the mosaic file and the ``.sch`` beside it (the name is checked first)."""
     check_path(path)
