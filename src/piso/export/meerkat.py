@@ -29,8 +29,12 @@ Choices that are not from an astrokat reference:
 
 * ``product`` defaults to ``c856M4k`` at L band (as in the template) and ``c544M4k`` at UHF;
   at S band it is left out unless ``meta['product']`` is set.
-* ``integration_time`` 8 s and ``horizon`` 20 deg unless ``meta['integration_time_s']`` or
-  ``meta['horizon_deg']`` say otherwise.
+* ``integration_time`` 8 s unless ``meta['integration_time_s']`` says otherwise.
+* ``horizon`` is the plan's elevation limit (``meta['horizon_deg']``, default 20 deg, astrokat's
+  default) less :data:`HORIZON_MARGIN_DEG`: astrokat's slews differ from the plan's by seconds a
+  scan, so it may reach a rising target a minute or two before the plan did, when it is still a
+  little under the plan's limit; astrokat would skip it ("below horizon"). 2 deg covers ~8 min of
+  a target rising at the sidereal rate's fastest (15 deg/h); the antennas go to 15 deg [R].
 """
 
 import math
@@ -62,6 +66,7 @@ TAG_ORDER = ("target", "bpcal", "fluxcal", "delaycal", "gaincal", "polcal")
 
 # astrokat simulate.py [V8]: 45 s default first slew, 3 s capture initialisation, 2.3 s slew
 # initialisation per scan and an el settle of 8.1 s (2 s more than the 6.1 s az settle planned).
+HORIZON_MARGIN_DEG = 2.0
 FIRST_SLEW_S = 45.0
 INIT_S = 3.0
 PER_SCAN_S = 2.3 + 2.0
@@ -231,7 +236,8 @@ def render_obsfile(schedule):
         lines.append("  # product: set the correlator product for this band")
     lines += [
         f"  integration_time: {_number(meta.get('integration_time_s', 8))}  # s",
-        f"horizon: {_number(meta.get('horizon_deg', 20))}  # deg",
+        f"horizon: {_number(float(meta.get('horizon_deg', 20)) - HORIZON_MARGIN_DEG)}  # deg: the plan's "
+        f"{_number(meta.get('horizon_deg', 20))} less {_number(HORIZON_MARGIN_DEG)} (astrokat's timing differs)",
         "durations:",
         f"  obs_duration: {obs_duration(schedule)}  # s: the plan and astrokat's slew margin",
     ]
