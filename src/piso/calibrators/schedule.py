@@ -145,12 +145,14 @@ def calibrator_timeline(pts, idx, tel, model, antenna, start, budget, settings, 
     if cs.phase_calibrator and not len(cand.cals):
         raise PisoError(f"calibrators: phase calibrator {cs.phase_calibrator!r} is not observable in the block")
     tra, tdec = ra[idx], dec[idx]
-    assign, sep = assign_phase_calibrators(tra, tdec, cand, max_sep, cs.merge_slack_deg)
+    assign, sep = assign_phase_calibrators(tra, tdec, cand, max_sep, cs.merge_slack_deg,
+                                           preferred=cs.preferred_separation_deg)
     if (assign < 0).any() and cs.fallback and not cs.phase_calibrator:
         fb = observable(vlbi_candidates(cs, freq, exclude=cand))
         if len(fb.cals):
             miss = assign < 0
-            a2, s2 = assign_phase_calibrators(tra[miss], tdec[miss], fb, max_sep, cs.merge_slack_deg)
+            a2, s2 = assign_phase_calibrators(tra[miss], tdec[miss], fb, max_sep, cs.merge_slack_deg,
+                                             preferred=cs.preferred_separation_deg)
             used = a2 >= 0
             if used.any():
                 notes.append(f"{int(used.sum())} target(s) use an ICRF3/RFC fallback phase calibrator "

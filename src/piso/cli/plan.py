@@ -190,6 +190,13 @@ def run(args):
 
     for m in methods:
         plans[m].summary["event"] = args.event_name or event_name(inputs.request.skymap, inputs.localization.meta)
+        if not args.no_schedule and not getattr(args, "no_calibrators", False):
+            from ..calibrators.select import calibration_line, calibration_summary
+            from ..export import schedule_table as _table
+
+            plans[m].summary["calibration"] = cal = calibration_summary(
+                _table(plans[m]), inputs.telescope, getattr(args, "config", None), args.time.to_value(u.s))
+            print(calibration_line(cal) + (f" ({m})" if len(methods) > 1 else ""), file=out)
     for m in methods:
         if not args.quiet:
             print_plan(plans[m], out, pointings=True, summary=len(methods) == 1)
