@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings, strategies as st
 
 from piso.calibrators import (
     CalibratorSettings,
@@ -25,6 +26,7 @@ from piso.calibrators import (
     resolve_settings,
 )
 from piso.calibrators.readers import data_path
+from piso.calibrators.select import configurations_holding
 from piso.telescopes import get_telescope
 
 REF = Path(__file__).resolve().parents[4] / "shared" / "reference" / "calibrators"
@@ -189,9 +191,15 @@ def test_s_band_uses_l_and_c_codes(vla):
     c = _entry(vla, "1331+305")
     ok, text = acceptable(c, "S", "D")
     assert ok and text == "L:SSPP C:SSSP"
-    ok, _ = acceptable(_entry(vla, "0006-063"), "S", "D")  # L X in D
-    assert not ok
+    # good in one of the two columns is enough at S band (0006-063: L X in D, C good)
+    assert acceptable(_entry(vla, "0006-063"), "S", "D")[0]
+    assert not acceptable(_entry(vla, "0006-063"), "L", "D")[0]
     assert acceptable(_entry(vla, "0006-063"), "C", "D")[0]
+    # J0239-0234: L XXXX, C PPPP, 1.1 Jy at C: a usable S-band calibrator
+    ok, text = acceptable(_entry(vla, "0239-025"), "S", "D")
+    assert ok and text == "L:XXXX C:PPPP"
+    # the configuration matters: 0241-082 is L SSXX C PPSX: good at S in A/B/C, not in D
+    assert configurations_holding([_entry(vla, "0241-082")], "S") == ["A", "B", "C"]
 
 
 @pytest.mark.parametrize("band,config", [("S", "D"), ("L", "A"), ("X", None)])
@@ -201,10 +209,10 @@ def test_vla_candidates_have_acceptable_codes(vla, band, config):
     cand = phase_candidates(tel, cs, tel.band(band).frequency.to_value("GHz"))
     assert len(cand.cals) > 100
     cols = {"S": "LC", "L": "L", "X": "X"}[band]
-    for c, s in zip(cand.cals, cand.flux_jy):
-        for col in cols:
-            for cfg in (config or "ABCD"):
-                assert c.bands[col].codes[cfg] in "PS"
+    for c, s, q in zip(cand.cals, cand.flux_jy, cand.quality):
+        good = [col for col in cols if col in c.bands
+                and all(c.bands[col].codes.get(cfg) in "PS" for cfg in (config or "CD"))]
+        assert len(good) == q >= 1  # one column is enough; quality counts them
         assert s >= cs.min_flux_jy
 
 
@@ -228,3 +236,71 @@ def test_settings_validation():
     import astropy.units as u
 
     assert CalibratorSettings(cycle_s=15 * u.min).cycle_s == 900.0
+
+
+def _cands(ra, dec, quality=None, flux=None):
+    from piso.calibrators.readers import Calibrator
+    from piso.calibrators.select import _pack
+
+    cals = [Calibrator(name=f"C{i}", ra_deg=float(r), dec_deg=float(d), catalog="test") for i, (r, d) in
+            enumerate(zip(ra, dec))]
+    return _pack(cals, np.ones(len(cals)) if flux is None else flux, ["x"] * len(cals), quality)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 10_000))
+def test_assignment_close_and_few(seed):
+    """Every target within reach gets a calibrator; within the preferred radius when one is there;
+    never one farther than max_sep; and no chosen calibrator can be dropped by moving its
+    targets to other chosen ones within their allowed radius (the cover is not redundant
+    pairwise: a greedy cover never picks a calibrator that covers nothing new)."""
+    from piso.calibrators.select import assign_phase_calibrators
+    from piso.slew import great_circle_deg
+
+    rng = np.random.default_rng(seed)
+    tra, tdec = rng.uniform(100, 130, 40), rng.uniform(-10, 20, 40)
+    cand = _cands(rng.uniform(95, 135, 25), rng.uniform(-15, 25, 25))
+    assign, sep = assign_phase_calibrators(tra, tdec, cand, 15.0, 2.0, preferred=10.0)
+    d = great_circle_deg(tra[:, None], tdec[:, None], cand.ra[None, :], cand.dec[None, :])
+    near = d.min(axis=1)
+    for i in range(tra.size):
+        if near[i] > 15:
+            assert assign[i] == -1
+            continue
+        j = assign[i]
+        assert j >= 0 and sep[i] == pytest.approx(d[i, j])
+        assert d[i, j] <= (10.0 if near[i] <= 10 else near[i] + 2.0) + 1e-9
+    # fewer calibrators than "each target its nearest"
+    used = set(assign[assign >= 0].tolist())
+    assert len(used) <= len(set(np.argmin(d, axis=1)[near <= 15].tolist()))
+
+
+def test_assignment_prefers_quality_among_equals():
+    from piso.calibrators.select import assign_phase_calibrators
+
+    cand = _cands([10.0, 10.0], [1.0, -1.0], quality=[1, 2])
+    assign, _ = assign_phase_calibrators(np.array([10.0]), np.array([0.0]), cand, 15, 2, preferred=10)
+    assert assign[0] == 1
+
+
+def test_cycle_defaults_by_configuration():
+    tel = get_telescope("vla")
+    d = resolve_settings(CalibratorSettings(config="D"), tel, "S")
+    a = resolve_settings(CalibratorSettings(config="A"), tel, "S")
+    k = resolve_settings(CalibratorSettings(config="D"), tel, "K")
+    none = resolve_settings(CalibratorSettings(), tel, "S")
+    assert d.cycle_s == 1800 and a.cycle_s < d.cycle_s and k.cycle_s <= 900  # NRAO: ~2x per hour at L/S in C/D
+    assert none.cycle_s == d.cycle_s and "C/D" in none.sources["cycle_s"]
+    assert all(v.startswith("[") or v == "given" for v in d.sources.values())
+
+
+def test_calibration_overhead_counts_scans_and_their_slews():
+    from piso.calibrators.select import calibration_overhead
+
+    kinds = ["flux", "phase", "target", "target", "phase", "target", "phase"]
+    exp = [420, 60, 300, 300, 60, 200, 60]
+    slew = [0, 100, 20, 10, 30, 25, 40]
+    got = calibration_overhead(kinds, exp, slew)
+    assert got["scans_s"] == 420 + 60 * 3
+    assert got["slews_s"] == (0 + 100 + 30 + 40) + (20 + 25)  # into calibrators, and out of them to targets
+    assert got["n_scans"] == 4

@@ -483,3 +483,47 @@ def test_unscheduled_plan_exports_everywhere(tmp_path):
     doc = yaml.safe_load((tmp_path / "b.yaml").read_text())
     assert doc["observation_loop"][0]["LST"] == "0-23.99"
     assert "start_time" not in doc["durations"]
+
+
+# --- one run, distinct outputs; event names -------------------------------------------------------
+
+@pytest.mark.parametrize("argv", [
+    ["--export", "meerkat-astrokat", "x.yaml", "--export", "csv", "x.csv"],  # the katpoint CSV is x.csv
+    ["--export", "csv", "a.csv", "--export", "json", "a.csv"],
+    ["--export", "atca-mosaic", "m.mos", "--export", "atca-sched", "m.sch"],  # the mosaic's .sch
+    ["-o", "p.ecsv", "--export", "ecsv", "p.ecsv"],
+])
+def test_outputs_on_one_path_are_refused_before_anything_runs(tmp_path, monkeypatch, capsys, argv):
+    from piso.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    assert main(["plan", "--example", *argv]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("piso: error: ") and "would both write" in err and len(err.strip().splitlines()) == 1
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("name,objid,want", [
+    ("S230518hbayestar.multiorder.fits", "G407378", "S230518h"),
+    ("MS181101ab_bayestar.multiorder.fits", "", "MS181101ab"),
+    ("S190425z_2_LALInference.fits.gz", "", "S190425z"),
+    ("S200129m-3-Initial.fits.gz", "", "S200129m"),
+    ("GW170817_skymap.fits.gz", "", "GW170817"),
+    ("bayestar.fits.gz", "S240422ed", "S240422ed"),
+    ("bayestar.fits.gz", "G407378", "G407378"),
+    ("my_map.fits", "", "my_map"),
+])
+def test_event_name_is_the_superevent(name, objid, want):
+    from piso.export import event_name
+
+    assert event_name(name, {"objid": objid}) == want
+
+
+def test_ranked_plan_targets_get_their_own_names():
+    from piso.export import distinct_names, render_schedule
+
+    sched = example_schedule("vla")
+    sched.meta["method"] = "ranked"
+    text = render_schedule(sched, "csv", Path("r.csv"))[Path("r.csv")]
+    assert "R001" in text and "P001" not in text and "J1311-2216" in text
+    assert list(distinct_names(example_schedule("vla"))["name"])[2] == "R001"
