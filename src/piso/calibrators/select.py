@@ -360,6 +360,8 @@ def phase_candidates(telescope, settings, freq_ghz):
             if not s >= settings.min_flux_jy:
                 continue
             cals.append(c), flux.append(s), code.append("atca_cal+rfc"), quality.append(1)
+    _LAST_QUALITY.clear()
+    _LAST_QUALITY.update({id(c): float(q) for c, q in zip(cals, quality)})
     return _pack(cals, flux, code, quality)
 
 
@@ -378,8 +380,15 @@ def vlbi_candidates(settings, freq_ghz, exclude=None):
     return out
 
 
+_LAST_QUALITY = {}
+"""Quality of each record in the last :func:`phase_candidates` call (by record identity), so a
+subset repacked without it (``_pack(cals, flux, code)``) keeps it."""
+
+
 def _pack(cals, flux, code, quality=None):
-    quality = np.ones(len(cals)) if quality is None else np.asarray(quality, float)
+    if quality is None:
+        quality = [_LAST_QUALITY.get(id(c), 1.0) for c in cals]
+    quality = np.asarray(quality, float)
     return PhaseCandidates(list(cals), np.array([c.ra_deg for c in cals], float),
                            np.array([c.dec_deg for c in cals], float), np.asarray(flux, float), list(code),
                            [c.catalog for c in cals], quality)
