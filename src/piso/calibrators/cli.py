@@ -22,9 +22,10 @@ def add_calibrator_options(group):
     group.add_argument("--no-calibrators", action="store_true",
                        help="targets only: no flux/bandpass or phase-calibrator scans")
     group.add_argument("--config", help="VLA array configuration A, B, C, D (or BnA...): calibrator "
-                       "quality codes are taken for it (default: good in all four)")
+                       "quality codes and the phase cycle are taken for it (default: C/D; the summary "
+                       "says in which configurations the calibrators chosen are good)")
     group.add_argument("--phase-cycle", help="longest time between phase-calibrator scans, e.g. 15min "
-                       "(default per telescope and band)")
+                       "(default per telescope, band and VLA configuration: 30 min at VLA L/S in C/D)")
     group.add_argument("--phase-cal", help="force this phase calibrator (name or alias) for all targets")
     group.add_argument("--flux-cal", help="force this flux/bandpass calibrator (e.g. 3C286, 1934-638)")
     group.add_argument("--flux-at", default="auto", choices=["auto", "start", "end", "both", "none"],
