@@ -25,6 +25,8 @@ Phase (gain) calibrators
 * **ATCA**: the ATCA calibrator list (positions only); the flux is that of the ICRF3/RFC
   counterpart within 3 arcsec (S/X values interpolated), and a source without one is not
   used.
+* **uGMRT**: no list of its own is bundled: phase calibrators come from the fallback below
+  (flux at the band from the RFC values); flux calibrators 3C286, 3C48, 3C147 (PB2017).
 * **Fallback** (``fallback="icrf3"``): where the list has no acceptable source within
   ``max_separation_deg`` of a target, ICRF3 sources with an RFC flux above the limit
   (compact on VLBI scales, hence usually good on connected arrays; *not verified per
@@ -129,6 +131,15 @@ DEFAULTS = {
         "3MM": dict(cycle_s=(300.0, _R_ATCA), phase_scan_s=(60.0, "[E]"), flux_scan_s=(300.0, "[E]"),
                     max_separation_deg=(5.0, "[E]"), preferred_separation_deg=(5.0, "[E]")),
     },
+    "ugmrt": {
+        "*": dict(cycle_s=(1800.0, "[R] GMRT practice: phase calibrator every 30-40 min at bands 3-5"),
+                  phase_scan_s=(180.0, "[R] GMRT practice: 3-5 min per phase-calibrator visit"),
+                  flux_scan_s=(600.0, "[R] GMRT practice: ~10 min on 3C286/3C48/3C147"),
+                  setup_s=(60.0, "[E]"), min_flux_jy=(0.5, "[E] confusion below 1 GHz"),
+                  max_separation_deg=(20.0, "[E]"),
+                  preferred_separation_deg=(15.0, "[E] the band-4 beam is 40' wide"),
+                  merge_slack_deg=(3.0, "[E]")),
+    },
 }
 _GENERIC = dict(cycle_s=(1200.0, "[E]"), phase_scan_s=(120.0, "[E]"), flux_scan_s=(600.0, "[E]"),
                 setup_s=(60.0, "[E]"), min_flux_jy=(0.2, "[E]"), max_separation_deg=(15.0, "[E]"),
@@ -140,6 +151,7 @@ FLUX_CALIBRATORS = {
     "vla": ("3C286", "3C147", "3C48", "3C138"),
     "meerkat": ("1934-638", "0408-658"),
     "atca": ("1934-638", "0407-658"),
+    "ugmrt": ("3C286", "3C48", "3C147"),
 }
 
 
