@@ -420,7 +420,8 @@ def test_meerkat_and_atca_calibrator_schedules(tmp_path):
             doc = yaml.safe_load(files[tmp_path / "m.yaml"])
             tags = [dict(kv.split("=", 1) for kv in line.split(", "))["tags"]
                     for line in doc["observation_loop"][0]["target_list"]]
-            assert tags == [{"target": "target", "phase": "gaincal", "flux": "fluxcal"}[k] for k in kinds]
+            roles = {"target": {"target"}, "phase": {"gaincal"}, "flux": {"bpcal", "fluxcal", "delaycal"}}
+            assert all(roles[k] <= set(t.split()) for t, k in zip(tags, kinds))  # astrokat's own tags
         else:
             text = files[tmp_path / "a.sch"]
             blocks = text.split("$SCAN*V5")[1:]
