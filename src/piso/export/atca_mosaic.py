@@ -67,9 +67,9 @@ def _azel(ha_deg, dec_deg, lat_deg=ATCA_LAT_DEG):
 
 @lru_cache(maxsize=1)
 def _model():
-    from ..slew import SlewModel
+    from ..telescopes import get_telescope
 
-    return SlewModel.from_telescope("atca")
+    return get_telescope("atca").slew_model()
 
 
 def drive_times(targets):

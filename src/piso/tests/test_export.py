@@ -15,7 +15,8 @@ from astropy.table import Table
 from hypothesis import given, settings, strategies as st
 
 from piso.errors import PisoError
-from piso.slew import SlewModel, great_circle_deg
+from piso.slew import great_circle_deg
+from piso.telescopes import get_telescope
 from piso.export import FORMATS, atca, atca_mosaic, example_schedule, export_schedule, meerkat, tables, vla
 
 EXAMPLES = Path(__file__).resolve().parents[4] / "shared" / "reference" / "telescopes" / "examples"
@@ -322,7 +323,7 @@ def test_mos_offsets_reconstruct_targets(rows):
     targets = [(r[0], r[1], r[3]) for r, k in zip(rows, kinds) if k == "target"]
     after_cal = [i == 0 or kinds[i - 1] != "target" for i, k in enumerate(kinds) if k == "target"]
     assert len(mos) == len(targets)
-    model = SlewModel.from_telescope("atca")
+    model = get_telescope("atca").slew_model()
     prev = None
     for i, ((dra, ddec, n, name), (ra, dec, t)) in enumerate(zip(mos, targets)):
         # A coordinate offset: RA = RA_ref + d(RA), no cos(dec).
@@ -346,7 +347,7 @@ def test_mos_wraps_ra_across_zero_and_uses_cycle_time():
     sched["exposure_s"] = [600, 601]
     _, mos = parse_mos(atca_mosaic.render(sched))
     assert mos[1][0] == pytest.approx(0.02, abs=1e-6)
-    drive = SlewModel.from_telescope("atca").move_time(0.02 * np.cos(np.radians(10)), 0.02 * np.cos(np.radians(10)))
+    drive = get_telescope("atca").slew_model().move_time(0.02 * np.cos(np.radians(10)), 0.02 * np.cos(np.radians(10)))
     assert [m[2] for m in mos] == [30, math.ceil((601 + drive) / 20)]
 
 
