@@ -16,8 +16,10 @@ place primary beams (cut at a power point) to trade probability against integrat
 time, and choose beams until the time budget is spent.
 
 Each galaxy a pointing claims is reached to the limiting luminosity: its time is
-t = t_ref (d / d_ref)^4 / b(offset)^2 (default: 240 s reaches the limit at 200 Mpc on
-axis, the paper's VLA S-band setup: 20 uJy rms, 4 sigma).
+t = t_ref (d / d_ref)^4 / b(offset)^2. One physical limit for every telescope: t_ref reaches
+the paper's luminosity (4 sigma of 20 uJy at 200 Mpc, 3.83e27 erg/s/Hz at 3 GHz), scaled to
+the band with --spectral-index, with the band's own sensitivity: 240 s on the VLA at S band,
+its own t_ref on every other band (printed with its source tag).
 
 examples:
   piso plan --example
@@ -56,14 +58,18 @@ def add_parser(sub):
     e = p.add_argument_group("time")
     e.add_argument("--time", type=quantity(u.s, "--time"), default="7.5h",
                    help="time on source available (target-of-opportunity time)")
-    e.add_argument("--ref-time", type=quantity(u.s, "--ref-time"), default="240s",
-                   help="time that reaches the luminosity limit on axis at --ref-distance")
+    e.add_argument("--ref-time", type=quantity(u.s, "--ref-time"),
+                   help="time that reaches the limit on axis at --ref-distance (overrides the luminosity "
+                        "limit; default: from --luminosity and the band's sensitivity, 240 s on the VLA at S)")
     e.add_argument("--ref-distance", type=quantity(u.Mpc, "--ref-distance"), default="200Mpc",
                    help="distance at which --ref-time reaches the limit")
     e.add_argument("--luminosity", type=quantity(u.erg / u.s / u.Hz, "--luminosity"),
-                   help="limiting luminosity (e.g. 3.8e27erg/s/Hz): the reference time then comes "
+                   help="limiting luminosity at 3 GHz (default: the paper's 3.83e27erg/s/Hz, 4 x 20 uJy at "
+                        "200 Mpc); scaled to the band with --spectral-index, it gives the reference time "
                         "from the band's sensitivity and --snr")
     e.add_argument("--snr", type=float, default=4.0, help="detection threshold (sigma) with --luminosity")
+    e.add_argument("--spectral-index", type=float, default=-0.7,
+                   help="afterglow spectral index alpha (S ~ nu^alpha) from 3 GHz to the band")
     e.add_argument("--cap", type=quantity(u.s, "--cap"), help="longest time for one pointing, e.g. 30min")
     e.add_argument("--min-exposure", type=quantity(u.s, "--min-exposure"), default="60s",
                    help="shortest scan")
@@ -97,6 +103,11 @@ def add_parser(sub):
     o.add_argument("--export", nargs=2, action="append", metavar=("FORMAT", "PATH"), default=[],
                    help="also write the schedule for the telescope: vla-opt (SCT source list), "
                         "meerkat-astrokat (YAML + CSV), atca-sched (.sch), atca-mosaic (.mos), csv, json, ecsv")
+    o.add_argument("--project", help="project code written into the telescope files (e.g. ATCA C3456; "
+                   "default: the format's placeholder)")
+    o.add_argument("--observer", help="observer name written into the telescope files")
+    o.add_argument("--event-name", help="event name in the plan and the telescope files (default: the "
+                   "superevent id in the sky map's file name or header, e.g. S230518h)")
     o.add_argument("--force", action="store_true", help="overwrite existing output files")
     o.add_argument("-q", "--quiet", action="store_true", help="print only the summary")
     from .search import add_search_options
@@ -130,7 +141,8 @@ def request_from_args(args):
         skymap=skymap, catalog=catalog, columns=columns, telescope=args.telescope, band=args.band,
         frequency=args.frequency, beam=args.beam, cutoff=args.cutoff, time_budget=args.time,
         reference_time=args.ref_time, reference_distance=args.ref_distance,
-        luminosity=args.luminosity, snr=args.snr, cap=args.cap, min_exposure=args.min_exposure,
+        luminosity=args.luminosity, snr=args.snr, spectral_index=args.spectral_index,
+        cap=args.cap, min_exposure=args.min_exposure,
         weight=args.weight, missing=args.missing_weight, level=args.level,
         distance_range=tuple(args.distance_range) if args.distance_range else None,
         objective=args.objective, claim=args.claim, shift_radius=args.shift_radius)
@@ -161,10 +173,16 @@ def run(args):
     methods = ["piso", "ranked"] if args.method == "both" else [args.method]
     outputs = _outputs(args.output, methods)
     exports = _exports(args.export, methods, args.no_schedule)
+    from ..export import check_distinct_paths
+
+    written = check_distinct_paths([(f"-o {p}", [p]) for p in outputs.values()] + [
+        (f"--export {fmt} {path}" + (" (ranked plan)" if m == "ranked" else ""), files)
+        for m, fmt, path, files in exports])
     # refuse before the work, not after (leftovers of a killed earlier run are cleaned first)
-    check_targets(list(outputs.values()) + [p for _, p in exports], force=args.force)
+    check_targets(written, force=args.force)
     inputs = prepare(request_from_args(args))
     out = sys.stdout
+    print(limit_line(inputs), file=out)
     if args.no_schedule:
         plans = {m: run_method(inputs, m) for m in methods}
     else:
@@ -177,6 +195,17 @@ def run(args):
         settings = ScheduleSettings(start=start, slew_in_budget=args.slew_in_budget, order_by=args.order_by,
                                     calibrators=settings_from_args(args))
         plans = {m: observe(inputs, m, settings) for m in methods}
+    from ..export import event_name
+
+    for m in methods:
+        plans[m].summary["event"] = args.event_name or event_name(inputs.request.skymap, inputs.localization.meta)
+        if not args.no_schedule and not getattr(args, "no_calibrators", False):
+            from ..calibrators.select import calibration_line, calibration_summary
+            from ..export import schedule_table as _table
+
+            plans[m].summary["calibration"] = cal = calibration_summary(
+                _table(plans[m]), inputs.telescope, getattr(args, "config", None), args.time.to_value(u.s))
+            print(calibration_line(cal) + (f" ({m})" if len(methods) > 1 else ""), file=out)
     for m in methods:
         if not args.quiet:
             print_plan(plans[m], out, pointings=True, summary=len(methods) == 1)
@@ -189,9 +218,11 @@ def run(args):
     if exports:
         from ..export import render_schedule, schedule_table
 
-        table = schedule_table(plans[methods[0]])
-        for fmt, path in exports:
-            texts.update(render_schedule(table, fmt, path))
+        tables = {m: schedule_table(plans[m]) for m in methods}
+        for t in tables.values():
+            t.meta.update({k: v for k, v in (("project", args.project), ("observer", args.observer)) if v})
+        for m, fmt, path, _ in exports:
+            texts.update(render_schedule(tables[m], fmt, path))
     for m, path in outputs.items():
         texts[path] = plans[m].to_json() if path.suffix.lower() == ".json" else plans[m].to_ecsv()
     for written in write_files(texts, force=args.force):
@@ -199,10 +230,32 @@ def run(args):
     return 0
 
 
+def limit_line(inputs):
+    """One line: the reference time, how it was set and the source tag of the sensitivity."""
+    e, r = inputs.exposure, inputs.request
+    head = (f"# limit: t_ref = {e.reference_time.to_value(u.s):.1f} s at "
+            f"{e.reference_distance.to_value(u.Mpc):g} Mpc on axis ({inputs.telescope.name} {r.band})")
+    lim = _limit_of(inputs)
+    if "luminosity_erg_s_hz" not in lim:
+        return head + ", given by --ref-time"
+    return (head + f": L = {lim['luminosity_erg_s_hz']:.3g} erg/s/Hz at 3 GHz, alpha {lim['spectral_index']:g}"
+            f" -> {lim['luminosity_at_band_erg_s_hz']:.3g} at the band, {lim['snr']:g} sigma of "
+            f"{lim['rms_at_reference_time_ujy']:.1f} uJy ({lim['rms_sqrt_time_ujy_s05']:g} uJy s^1/2: "
+            f"{lim['sensitivity_source']})")
+
+
+def _limit_of(inputs):
+    from ..pipeline import _limit
+
+    return _limit(inputs)
+
+
 def _exports(pairs, methods, no_schedule):
+    """(method, format, path, files written) per export; with --method both the ranked plan's
+    go to NAME.ranked.SUFFIX."""
     from pathlib import Path
 
-    from ..export import FORMATS
+    from ..export import FORMATS, export_paths
 
     out = []
     for fmt, path in pairs:
@@ -210,5 +263,8 @@ def _exports(pairs, methods, no_schedule):
             raise PisoError(f"--export: unknown format {fmt!r}; choose from {', '.join(sorted(FORMATS))}")
         if no_schedule and fmt not in ("csv", "json", "ecsv"):
             raise PisoError(f"--export {fmt} needs a schedule: drop --no-schedule")
-        out.append((fmt, Path(path)))
+        path = Path(path)
+        for m in methods:
+            p = path if m == methods[0] else path.with_name(f"{path.stem}.{m}{path.suffix}")
+            out.append((m, fmt, p, export_paths(fmt, p)))
     return out
