@@ -228,7 +228,11 @@ def _settings(inputs):
 
 
 def run(inputs: Inputs, method="piso", *, problem=None, budget_s=None) -> Plan:
-    """Make one plan (``piso`` or ``ranked``) from prepared inputs.
+    """Make one plan (``piso``, ``ranked`` or ``ranked-slowest``) from prepared inputs.
+
+    ``ranked`` is the paper's galaxy-ranked baseline: beams on galaxies in decreasing
+    probability, each with its central galaxy's time ("integration time not optimized");
+    ``ranked-slowest`` gives each beam the time of the slowest galaxy it can reach.
 
     ``problem`` (default: all galaxies of the region) and ``budget_s`` (default:
     the request's time) let :func:`observe` plan on the observable galaxies with
@@ -239,7 +243,8 @@ def run(inputs: Inputs, method="piso", *, problem=None, budget_s=None) -> Plan:
     t0 = time.perf_counter()
     if budget_s is None:
         budget_s = float(u.Quantity(inputs.request.time_budget).to_value(u.s))
-    select = plan_piso if method == "piso" else plan_ranked
+    select = {"piso": plan_piso, "ranked": lambda *a: plan_ranked(*a, exposure="central"),
+              "ranked-slowest": lambda *a: plan_ranked(*a, exposure="slowest")}[method]
     sub = inputs.problem if problem is None else problem
     placed = select(sub, inputs.search, budget_s)
     if problem is not None:  # members index the sub-problem: map them to the region's rows
@@ -320,14 +325,17 @@ def resolve_start(text, inputs):
 
 
 def observe(inputs: Inputs, method, settings, *, iterations=4) -> Plan:
-    """Plan and schedule one block: only observable galaxies, slews inside the budget if asked.
+    """Plan and schedule one block: only observable galaxies, overheads inside the budget.
 
-    Galaxies that cannot be observed at all in the block (declination limit,
-    never above the elevation limit, Sun) are removed first. Then the plan is
-    made, ordered and timed (:func:`piso.schedule.schedule_plan`); when slews
-    count in the budget, the selection budget is reduced by the slew and idle
-    time of the last schedule and the plan made again, keeping the schedule
-    that covers the most probability.
+    Galaxies that cannot be observed at all in the block (declination limit, never
+    above the elevation limit, Sun) are removed first. Then the plan is made and
+    scheduled (:func:`piso.schedule.schedule_plan`: order, calibrators, timing, and a
+    cut of whole pointings by value when the block overruns). When overheads count in
+    the budget the selection is made again with the block minus the overheads of the
+    last schedule (slews, waits, calibrators, set-up), at most ``iterations`` times,
+    until nothing is cut or the selection budget no longer changes; the schedule with
+    the most probability is kept and every round is reported in
+    ``summary["replan_iterations"]``.
     """
     from astropy.time import TimeDelta
 
@@ -340,30 +348,32 @@ def observe(inputs: Inputs, method, settings, *, iterations=4) -> Plan:
                          min_duration=inputs.exposure.minimum_s)
     sub = Problem(index=pr.index[ok], vec=pr.vec[ok], prob=pr.prob[ok], distance_mpc=pr.distance_mpc[ok])
     unobservable = {"n_galaxies": int(np.count_nonzero(~ok)), "probability": float(pr.prob[~ok].sum())}
-    best, budget = None, block
-    for _ in range(iterations):
+    best, budget, rounds = None, block, []
+    for _ in range(max(1, iterations)):
         plan = run(inputs, method, problem=sub, budget_s=budget)
-        sched = schedule_plan(plan, inputs.telescope, settings, budget_s=block, keep_order=method == "ranked")
-        sched.summary["unobservable_galaxies"] = unobservable
-        if best is None or sched.summary["scheduled_probability"] > best.summary["scheduled_probability"]:
+        sched = schedule_plan(plan, inputs.telescope, settings, budget_s=block,
+                              keep_order=method.startswith("ranked"))
+        s = sched.summary
+        rounds.append({"selection_budget_s": float(budget), "n_selected": len(plan.pointings),
+                       "n_pointings": s["n_pointings"], "probability": s["probability"],
+                       "n_cut": len(s.get("left_out_pointings", []))})
+        if best is None or s["probability"] > best.summary["probability"]:
             best = sched
-        overhead = (sched.summary["total_slew_s"] * settings.slew_in_budget + sched.summary.get("idle_s", 0.0)
-                    + sched.summary.get("total_calibrator_s", 0.0) + sched.summary.get("setup_s", 0.0))
-        cut = sum(v for k, v in sched.summary.get("left_out", {}).items() if k.startswith(("budget", "sets")))
-        new_budget = block - overhead
-        if not cut or new_budget >= budget or new_budget < inputs.exposure.minimum_s:
+        overhead = (s["total_slew_s"] * settings.slew_in_budget + s.get("idle_s", 0.0)
+                    + s.get("total_calibrator_s", 0.0) + s.get("setup_s", 0.0))
+        new_budget = float(np.floor(block - overhead))
+        if not s.get("left_out_pointings") or abs(new_budget - budget) < inputs.exposure.minimum_s \
+                or new_budget < inputs.exposure.minimum_s:
             break
         budget = new_budget
     s = best.summary
-    pts = [p for p in best.pointings if p.extra.get("kind", "target") == "target"]
-    s["probability"] = float(sum(p.probability for p in pts))
-    s["n_pointings"] = len(pts)
-    s["n_galaxies"] = int(sum(p.n_galaxies for p in pts))
-    s["time_used_s"] = float(sum(p.exposure_s for p in pts))
+    s["unobservable_galaxies"] = unobservable
+    s["replan_iterations"] = rounds
+    s["region_probability_up"] = float(pr.prob[ok].sum())
     s["footprint_probability_2d"] = footprint_probability(
-        inputs.localization, [p.ra_deg for p in pts], [p.dec_deg for p in pts],
+        inputs.localization, [p.ra_deg for p in best.pointings], [p.dec_deg for p in best.pointings],
         float(inputs.beam.cut_radius_arcmin))
-    return best
+    return best.recount()
 
 
 def make_plans(request: PlanRequest, methods=("piso",)):

@@ -29,7 +29,9 @@ from .placement import BeamSearch, chord_of_arcmin, radec_to_vec, whole_seconds
 
 __all__ = ["Problem", "plan_piso", "plan_ranked", "METHODS"]
 
-METHODS = ("piso", "ranked")
+METHODS = ("piso", "ranked", "ranked-slowest")
+"""``ranked``: the paper's galaxy-ranked baseline (central galaxy's time); ``ranked-slowest``: the
+slowest reachable galaxy's time."""
 
 
 @dataclass

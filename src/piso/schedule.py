@@ -1,44 +1,33 @@
-"""The observing timeline: order the pointings of a plan and time every scan.
+"""The observing block: order → insert calibrators → time → cut, until the block fits.
 
-Paper flowchart step 8 (Rana & Mooley 2019 §2.2): the first pointing is the
-one that sets first, the rest follow the "Nearest Neighbour and Local Search"
-order (:func:`piso.ordering.nnls_order`). The galaxy-ranked baseline keeps its
-rank order. Then a timeline is built scan by scan on the real sky:
+Paper flowchart step 8 (Rana & Mooley 2019 §2.2). :func:`schedule_plan` drives the steps
+of :mod:`piso.observing`:
 
-* each pointing's window comes from :func:`piso.visibility.observable_window`
-  (declination limits, elevation limit, Sun);
-* ``start[k+1] = stop[k] + slew[k+1] + wait[k+1]``, the slew timed with
-  :meth:`piso.slew.SlewModel.move_time` from where the antenna is (the
-  unwrapped azimuth at the end of the previous scan, tracking included) to
-  where the target will be when the antenna gets there (found by iteration;
-  the target moves ≤ 15″/s), on the cable-wrap side that is fastest and
-  keeps the whole track of the scan inside the wrap limits;
-* a scan that would end after its pointing sets, or past the budget, is
-  left out with a reason, and the antenna stays where it was.
+1. **order**: the first pointing is the one that sets first, the rest follow the
+   "Nearest Neighbour and Local Search" order (:func:`piso.ordering.nnls_order`) with
+   setting times as hard deadlines; the galaxy-ranked baselines keep their rank order;
+2. **insert calibrators** (with :attr:`ScheduleSettings.calibrators`,
+   :func:`piso.calibrators.schedule.calibrator_timeline`): long pointings are split into
+   parts of whole seconds between phase-calibrator visits, targets are grouped around
+   their phase calibrator (the group that sets first goes first, its earliest-setting
+   target first);
+3. **time** every scan (:mod:`piso.observing.timeline`): slews, waits, set-up, az/el;
+4. **cut** (:mod:`piso.observing.cut`): a pointing is *whole* or absent -- a pointing
+   with a part left out is dropped with all its parts; when the block overruns, the
+   pointings of least probability per second of block they use (exposure, slews, waits,
+   calibrator visits they cause) are dropped, and the block is ordered and timed again.
+   The iterations are reported in the summary (``cut_iterations``).
 
 Budget
 ------
 ``slew_in_budget=True`` (default): the block is wall-clock time, every scan
-must end by ``start + budget``, so exposures + slews + waits ≤ budget.
+must end by ``start + budget``, so exposures + slews + waits + calibrators ≤ budget.
 ``slew_in_budget=False`` (the paper's accounting, "slew time is treated
-independently"): exposures + waits ≤ budget, slews come on top.
-
-Positions during the timeline use the hour angle of
-:func:`piso.visibility.hour_angle` at the block start advanced at the
-sidereal rate (< 1″ from :func:`piso.visibility.altaz` over a day); the
-az/el written to the plan come from :func:`piso.visibility.altaz` at the scan
-start and end.
-
-What is not done here: re-planning with the time freed by left-out pointings
-(reported as ``time_freed_s``; see :func:`observable_mask` to drop galaxies
-that cannot be observed before planning), calibrator scans, and choosing
-which pointings to cut by probability when slews overrun the block (the last
-ones in observing order are cut).
+independently"): exposures + waits + calibrators ≤ budget, slews come on top.
 """
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
 
 import astropy.units as u
@@ -46,22 +35,15 @@ import numpy as np
 from astropy.time import Time, TimeDelta
 
 from .errors import PisoError
+from .observing.cut import value_cut
+from .observing.timeline import BUDGET, NOT_UP, SETS, Antenna, Sky, iso, make_scans, time_scan, wrap_delta
 from .ordering import nnls_order
 from .plan import Plan
 from .slew import great_circle_deg
-from .visibility import (
-    SIDEREAL_DAY,
-    SIDEREAL_RATE,
-    _azimuth,
-    _elevation,
-    _quiet_iers,
-    altaz,
-    hour_angle,
-    observable_window,
-    rise_set,
-)
+from .visibility import SIDEREAL_DAY, observable_window, rise_set
 
-__all__ = ["LEFT_OUT_REASONS", "ScheduleSettings", "observable_mask", "schedule_plan"]
+__all__ = ["LEFT_OUT_REASONS", "ScheduleSettings", "observable_mask", "schedule_plan", "split_exposure",
+           "SETS", "BUDGET", "NOT_UP"]
 
 LEFT_OUT_REASONS = {
     "below declination limit": "unobservable: below declination limit",
@@ -74,12 +56,11 @@ LEFT_OUT_REASONS = {
 A pointing that rises only after the block counts as "never rises" (in the
 block). The timeline adds ``"sets before it can be observed"`` (its window is
 shorter than its exposure, or it would set before the scan ends),
-``"budget spent"`` and, with ``rise_wait=False``, ``"unobservable: not up at
-start"``."""
+``"budget spent"`` (cut by value) and, with ``rise_wait=False``,
+``"unobservable: not up at start"``."""
 
-SETS = "sets before it can be observed"
-BUDGET = "budget spent"
-NOT_UP = "unobservable: not up at start"
+MAX_CUTS = 8
+"""Most order → time → cut rounds (each drops at least one pointing; 2-3 are typical)."""
 
 
 def _deg_or_none(x, name):
@@ -182,74 +163,53 @@ def observable_mask(telescope, ra_deg, dec_deg, start, end, horizon=None, min_du
         True where the first window in the block is at least ``min_duration``
         long (declination limits, elevation limit and Sun distance included).
     """
+    try:  # moved to piso.visibility (vectorised) on main; this is the fallback
+        from .visibility import observable_mask as _mask
+    except ImportError:
+        _mask = None
+    if _mask is not None:
+        return _mask(telescope, ra_deg, dec_deg, start, end, horizon=horizon, min_duration=min_duration)
     win = observable_window(telescope, ra_deg, dec_deg, Time(start), Time(end), horizon=horizon)
-    return win.observable & (win.duration.to_value(u.s) >= _seconds(min_duration, "min_duration"))
+    dur = win.duration.to_value(u.s)
+    need = np.broadcast_to(np.asarray(_seconds(min_duration, "min_duration") if not np.ndim(min_duration)
+                                      else min_duration, float), dur.shape)
+    return win.observable & (dur >= need)
 
 
-class _Sky:
-    """Fast az/el of the plan's pointings: hour angle at the start + sidereal rate."""
 
-    def __init__(self, tel, ra, dec, start):
-        self.lat = tel.location.lat.deg
-        self.ha0, self.dec = hour_angle(tel, ra, dec, start)
-
-    def __call__(self, k, t_s):
-        ha = self.ha0[k] + SIDEREAL_RATE * np.asarray(t_s, float)
-        dec = self.dec[k]
-        return _azimuth(self.lat, dec, ha), _elevation(self.lat, dec, ha)
+def split_exposure(total_s, n_parts):
+    """Whole-second parts of ``total_s`` (a whole number of seconds): the first ones 1 s longer."""
+    total = int(round(total_s))
+    base, extra = divmod(total, int(n_parts))
+    return [float(base + (1 if i < extra else 0)) for i in range(int(n_parts))]
 
 
-def _wrap_delta(a, b):
-    return (np.asarray(b, float) - np.asarray(a, float) + 180.0) % 360.0 - 180.0
+def _parts(pointings, tel, calset, band):
+    """Target units (rows of the timeline): one per pointing, or its parts with calibrators."""
+    limit = np.inf
+    if calset is not None:
+        from .calibrators.schedule import split_limit_s
 
-
-class _Antenna:
-    """Choose the cable-wrap side and time the slews along the timeline."""
-
-    def __init__(self, model):
-        self.m = model
-        self.mid = 0.5 * (model.az_min + model.az_max) if np.isfinite(model.az_min) else 0.0
-
-    def approach(self, az_track, el0, cur):
-        """Unwrapped start azimuth and slew time to a scan whose track is ``az_track``.
-
-        The side (``az + 360 m``) is the fastest to reach from ``cur`` (or the
-        nearest the middle of the range without a current position) among
-        those whose whole track stays within the wrap limits.
-        """
-        m = self.m
-        steps = np.concatenate([[0.0], np.cumsum(_wrap_delta(az_track[:-1], az_track[1:]))])
-        lo, hi = steps.min(), steps.max()
-        base = az_track[0] % 360.0
-        cands = base + 360.0 * np.arange(-3, 4)
-        if np.isfinite(m.az_min):
-            ok = (cands + lo >= m.az_min - 1e-9) & (cands + hi <= m.az_max + 1e-9)
-            if not ok.any():  # the track is longer than the wrap allows: nearest side
-                ok = (cands >= m.az_min) & (cands <= m.az_max)
-            cands = cands[ok]
-        if cur is None:
-            az0 = cands[np.argmin(np.abs(cands - self.mid))]
-            return float(az0), float(az0 + steps[-1]), 0.0
-        t = m.move_time(cands - cur[0], el0 - cur[1])
-        i = int(np.argmin(t))
-        return float(cands[i]), float(cands[i] + steps[-1]), float(np.atleast_1d(t)[i])
-
-
-def _reason_counts(left):
-    out = {}
-    for _, reason in left:
-        out[reason] = out.get(reason, 0) + 1
-    return out
+        limit = split_limit_s(tel, calset, band)
+    units, owner = [], []
+    for pi, p in enumerate(pointings):
+        m = int(np.ceil(p.exposure_s / limit - 1e-9)) if np.isfinite(limit) and p.exposure_s > limit else 1
+        for j, length in enumerate(split_exposure(p.exposure_s, m)):
+            units.append({"name": p.name, "kind": "target", "pointing": p.name, "ra_deg": float(p.ra_deg),
+                          "dec_deg": float(p.dec_deg), "exposure_s": length, "part": j + 1, "n_parts": m,
+                          "probability": float(p.probability), "n_galaxies": int(p.n_galaxies), "extra": {}})
+            owner.append(pi)
+    return units, np.array(owner, dtype=np.intp)
 
 
 def schedule_plan(plan, telescope, settings, *, budget_s, keep_order=False) -> Plan:
-    """Order and time the pointings of a plan for one block of observing.
+    """Order, calibrate, time and cut the pointings of a plan into one block of observing.
 
     Parameters
     ----------
     plan : `~piso.plan.Plan`
-        Pointings from the planner. A galaxy-ranked plan
-        (``summary["method"] == "ranked"``) keeps its rank order.
+        Pointings from the planner. A galaxy-ranked plan (method ``ranked*``) keeps its
+        rank order.
     telescope : `~piso.telescopes.Telescope` or str
     settings : ScheduleSettings
     budget_s : `~astropy.units.Quantity` or float
@@ -260,19 +220,15 @@ def schedule_plan(plan, telescope, settings, *, budget_s, keep_order=False) -> P
     Returns
     -------
     `~piso.plan.Plan`
-        The scheduled pointings in observing order, each ``extra`` with
-        ``start_utc``, ``stop_utc`` (ISO 8601 UTC), ``lst_start_h``,
-        ``slew_deg`` (great circle from the previous scan, 0 for the first),
-        ``slew_s``, ``wait_s``, ``az_start_deg``, ``el_start_deg``,
-        ``az_end_deg``, ``el_end_deg`` (az unwrapped, i.e. the cable-wrap
-        side, in the telescope's range), ``set_utc`` ("" if it never sets).
-        The summary keeps every key of ``plan.summary`` and adds
+        ``pointings``: the whole pointings kept, in the order of their first scan;
+        ``scans``: the timeline (:class:`~piso.observing.scans.Scan`, targets and
+        calibrators). The summary keeps every key of ``plan.summary`` and adds
         ``start_utc``, ``end_utc``, ``total_slew_deg``, ``total_slew_s``,
         ``total_exposure_s``, ``idle_s``, ``slew_in_budget``, ``budget_s``,
-        ``order_by``, ``ordering``, ``n_scheduled``, ``scheduled_probability``,
-        ``left_out`` ({reason: count}), ``left_out_pointings``
-        ([{name, reason}]) and ``time_freed_s`` (exposure of the pointings
-        left out, for the caller to re-plan).
+        ``block_used_s``, ``order_by``, ``ordering``, ``n_scheduled``,
+        ``scheduled_probability``, ``left_out`` ({reason: count} of pointings),
+        ``left_out_pointings`` ([{name, reason}]), ``time_freed_s`` (exposure of the
+        pointings left out), ``cut_iterations`` and the counts of :meth:`Plan.recount`.
     """
     from .telescopes import get_telescope
 
@@ -284,31 +240,27 @@ def schedule_plan(plan, telescope, settings, *, budget_s, keep_order=False) -> P
         raise PisoError(f"schedule_plan: budget_s must be positive, not {budget}")
     start = settings.start
     model = tel.slew_model()
-    antenna = _Antenna(model)
-    pts = list(plan.pointings)
-    n = len(pts)
-    ranked = keep_order or plan.summary.get("method") == "ranked"
-
-    cur = None
+    antenna = Antenna(model)
+    pointings = list(plan.pointings)
+    ranked = keep_order or str(plan.summary.get("method", "")).startswith("ranked")
+    calset = settings.calibrators
+    band = plan.summary.get("band")
+    cur0 = None
     if settings.initial_az is not None:
         az_i = _deg_or_none(settings.initial_az, "initial_az")
         if np.isfinite(model.az_min) and not model.az_min <= az_i <= model.az_max:
             az_i = float(model.az_min + (az_i - model.az_min) % 360.0)
-        cur = (az_i, _deg_or_none(settings.initial_el, "initial_el"))
+        cur0 = (az_i, _deg_or_none(settings.initial_el, "initial_el"))
 
-    left = []  # (index, reason)
-    scans = []
-    cal_info = None
-    calset = settings.calibrators
-    if calset is not None and n:
-        from .calibrators.schedule import split_long_targets
-
-        pts = split_long_targets(pts, tel, calset, plan.summary.get("band"))
-        n = len(pts)
+    units, owner = _parts(pointings, tel, calset, band)
+    n = len(units)
+    dropped = {}  # pointing index -> reason
+    ra = np.array([x["ra_deg"] for x in units], float)
+    dec = np.array([x["dec_deg"] for x in units], float)
+    exp = np.array([x["exposure_s"] for x in units], float)
+    set_s = np.zeros(n)
+    release = np.zeros(n)
     if n:
-        ra = np.array([p.ra_deg for p in pts], float)
-        dec = np.array([p.dec_deg for p in pts], float)
-        exp = np.array([p.exposure_s for p in pts], float)
         # windows: to the block end, or with slews outside the budget, to a
         # bound on the block end (every slew at most a half-turn)
         slack = 0.0 if settings.slew_in_budget else n * float(model.move_time(180.0, 90.0))
@@ -320,98 +272,170 @@ def schedule_plan(plan, telescope, settings, *, budget_s, keep_order=False) -> P
         set_s = np.where(vis.up_at_start | (set_s > rise_s), set_s, set_s + SIDEREAL_DAY)
         set_s = np.where(vis.always_up, np.inf, set_s)
         release = np.where(vis.up_at_start, 0.0, rise_s)
-
-        usable = np.zeros(n, bool)
         for k in range(n):
+            pi = int(owner[k])
+            if pi in dropped:
+                continue
             if not win.observable[k]:
-                left.append((k, LEFT_OUT_REASONS.get(win.reason[k], "unobservable: " + win.reason[k])))
+                dropped[pi] = LEFT_OUT_REASONS.get(win.reason[k], "unobservable: " + win.reason[k])
             elif not settings.rise_wait and not vis.up_at_start[k]:
-                left.append((k, NOT_UP))
-            elif set_s[k] - release[k] < exp[k]:
-                left.append((k, SETS))
-            else:
-                usable[k] = True
-        idx = np.flatnonzero(usable)
-        sky = _Sky(tel, ra, dec, start)
+                dropped[pi] = NOT_UP
+            elif set_s[k] - release[k] < pointings[pi].exposure_s:
+                dropped[pi] = SETS
+    sky = Sky(tel, ra, dec, start) if n else None
+    ctx = dict(tel=tel, model=model, antenna=antenna, start=start, budget=budget, settings=settings,
+               calset=calset, band=band, units=units, owner=owner, ra=ra, dec=dec, exp=exp,
+               release=release, set_s=set_s, cur0=cur0, ranked=ranked, sky=sky)
+    iterations = []
+    raw, cal_info, ordering = [], None, "rank" if ranked else "nnls"
+    for it in range(MAX_CUTS + 1):
+        idx = np.array([k for k in range(n) if int(owner[k]) not in dropped], dtype=np.intp)
+        max_s = settings.max_seconds if it == 0 else settings.max_seconds / 3
+        raw, left, cal_info, ordering = _one_block(ctx, idx, max_s)
+        done = {int(owner[s["k"]]) for s in raw if s["k"] < n}
+        partial = {}
+        for k, reason in left:
+            partial.setdefault(int(owner[k]), reason)
+        whole = _whole(raw, owner, units, n)
+        incomplete = sorted((done - whole) | set(partial))
+        iterations.append({"n_pointings": len(whole), "n_left": len(incomplete),
+                           "block_end_s": float(raw[-1]["stop"]) if raw else 0.0})
+        if not incomplete:
+            break
+        budget_left = [pi for pi in incomplete if partial.get(pi, BUDGET) == BUDGET]
+        for pi in incomplete:  # left out for a reason of their own (sets, no calibrator...)
+            if pi not in budget_left:
+                dropped[pi] = partial[pi]
+        if budget_left:
+            cut = value_cut(raw, owner, units + (cal_info["units"] if cal_info else []), n, pointings,
+                            [pi for pi in range(len(pointings)) if pi not in dropped], budget_left, budget,
+                            settings.slew_in_budget)
+            for pi in cut:
+                dropped[pi] = BUDGET
+            iterations[-1]["dropped_by_value"] = [pointings[pi].name for pi in cut]
+        if it == MAX_CUTS:  # give up cutting: keep only what is whole
+            for pi in incomplete:
+                dropped.setdefault(pi, partial.get(pi, BUDGET))
+            raw = [s for s in raw if s["k"] >= n or int(owner[s["k"]]) not in dropped]
+            raw = _drop_orphan_calibrators(raw, n)
+    return _result(plan, ctx, raw, cal_info, ordering, dropped, iterations)
 
-        if calset is not None:
-            from .calibrators.schedule import calibrator_timeline
 
-            scans, cal_info = calibrator_timeline(
-                pts, idx, tel, model, antenna, start, budget, settings, calset,
-                plan.summary.get("band"), ra, dec, exp, release, set_s, cur, left, ranked,
-                nnls=lambda ix, sky_: _nnls(ix, sky_, ra, dec, exp, release, set_s, budget, settings,
-                                            model, cur),
-                time_scan=_time_scan, sky_class=_Sky)
-            ordering = cal_info["ordering"]
-            order = []
-        elif ranked:
-            order = list(idx)
-            ordering = "rank"
-        else:
-            order = list(idx[_nnls(idx, sky, ra, dec, exp, release, set_s, budget, settings,
-                                   model, cur)])
-            ordering = "nnls"
+def _whole(raw, owner, units, n):
+    """Pointings all of whose parts are in ``raw``."""
+    seen = {}
+    for s in raw:
+        if s["k"] < n:
+            pi = int(owner[s["k"]])
+            seen[pi] = seen.get(pi, 0) + 1
+    return {pi for pi, c in seen.items() if c == units[np.flatnonzero(owner == pi)[0]]["n_parts"]}
 
-        t = 0.0  # seconds since the block start: end of the last scan
-        used_exp = used_idle = 0.0
-        for k in order:
-            scan = _time_scan(k, t, cur, sky, antenna, exp[k], release[k])
-            stop = scan["begin"] + exp[k]
-            if stop > set_s[k] + 1e-6:
-                left.append((k, SETS))
-                continue
-            if settings.slew_in_budget:
-                over = stop > budget + 1e-6
-            else:
-                over = used_exp + used_idle + exp[k] + scan["wait"] > budget + 1e-6
-            if over:
-                left.append((k, BUDGET))
-                continue
-            scans.append(dict(scan, k=k, stop=stop))
-            used_exp += exp[k]
-            used_idle += scan["wait"]
-            cur = (scan["az_end"], scan["el_end"])
-            t = stop
+
+def _drop_orphan_calibrators(raw, n):
+    """Phase-calibrator scans with no target scan between them and the previous one."""
+    out = []
+    for s in raw:
+        if s["k"] >= n and out and out[-1]["k"] >= n and s["k"] == out[-1]["k"]:
+            continue
+        out.append(s)
+    return out
+
+
+def _one_block(ctx, idx, max_seconds):
+    """Order, (calibrators,) time the target units ``idx``: ``(raw scans, left, cal_info, ordering)``."""
+    settings, budget, n = ctx["settings"], ctx["budget"], len(ctx["units"])
+    left = []
+    if idx.size == 0:
+        return [], left, None, "rank" if ctx["ranked"] else "nnls"
+    exp, release, set_s, sky = ctx["exp"], ctx["release"], ctx["set_s"], ctx["sky"]
+    if ctx["calset"] is not None:
+        from .calibrators.schedule import calibrator_timeline
+
+        raw, info = calibrator_timeline(
+            ctx["units"], idx, ctx["tel"], ctx["model"], ctx["antenna"], ctx["start"], budget, settings,
+            ctx["calset"], ctx["band"], ctx["ra"], ctx["dec"], exp, release, set_s, ctx["cur0"], left,
+            ctx["ranked"], max_seconds=max_seconds,
+            nnls=lambda ix, sky_: _nnls(ix, sky_, ctx["ra"], ctx["dec"], exp, release, set_s, budget, settings,
+                                        ctx["model"], ctx["cur0"], max_seconds))
+        return raw, left, info, info["ordering"]
+    if ctx["ranked"]:
+        order, ordering = list(idx), "rank"
     else:
-        ordering = "rank" if ranked else "nnls"
-        set_s = np.zeros(0)
+        order = list(idx[_nnls(idx, sky, ctx["ra"], ctx["dec"], exp, release, set_s, budget, settings,
+                               ctx["model"], ctx["cur0"], max_seconds)])
+        ordering = "nnls"
+    raw = []
+    cur, t, used = ctx["cur0"], 0.0, 0.0
+    for k in order:
+        scan = time_scan(k, t, cur, sky, ctx["antenna"], exp[k], release[k])
+        stop = scan["begin"] + exp[k]
+        if stop > set_s[k] + 1e-6:
+            left.append((k, SETS))
+            continue
+        new_used = used + exp[k] + scan["wait"]
+        if (stop if settings.slew_in_budget else new_used) > budget + 1e-6:
+            left.append((k, BUDGET))
+            continue
+        raw.append(dict(scan, k=k, stop=stop))
+        used, cur, t = new_used, (scan["az_end"], scan["el_end"]), stop
+    return raw, left, None, ordering
 
-    allpts, all_set = pts, set_s
+
+def _result(plan, ctx, raw, cal_info, ordering, dropped, iterations):
+    n, units, owner, start = len(ctx["units"]), ctx["units"], ctx["owner"], ctx["start"]
+    pointings = list(plan.pointings)
+    all_units, all_set = units, ctx["set_s"]
     if cal_info is not None:
-        allpts = pts + cal_info["pointings"]
-        all_set = np.concatenate([set_s, cal_info["set_s"]])
-    out = _build(plan, allpts, scans, left, tel, start, all_set)
+        all_units = units + cal_info["units"]
+        all_set = np.concatenate([ctx["set_s"], cal_info["set_s"]])
+    scans = make_scans(raw, all_units, ctx["tel"], start, all_set)
+    kept_order = []
+    for s in raw:
+        if s["k"] < n and int(owner[s["k"]]) not in kept_order:
+            kept_order.append(int(owner[s["k"]]))
+    set_of = {}
+    for s in scans:
+        if s.kind == "target":
+            set_of.setdefault(s.pointing, s.extra.get("set_utc", ""))
+    kept = []
+    for pi in kept_order:
+        p = pointings[pi]
+        extra = dict(p.extra, set_utc=set_of.get(p.name, ""))
+        kept.append(type(p)(name=p.name, ra_deg=p.ra_deg, dec_deg=p.dec_deg, exposure_s=p.exposure_s,
+                            probability=p.probability, beam_probability=p.beam_probability,
+                            galaxies=p.galaxies, extra=extra))
+    left_sorted = sorted(dropped.items())
+    counts = {}
+    for _, r in left_sorted:
+        counts[r] = counts.get(r, 0) + 1
     summary = dict(plan.summary)
-    left_sorted = sorted(left, key=lambda x: x[0])
-    tscans = [s for s in scans if s["k"] < n]
-    sched = [pts[s["k"]] for s in tscans]
+    end_s = float(raw[-1]["stop"]) if raw else 0.0
+    tscans = [s for s in scans if s.kind == "target"]
     summary.update(
-        start_utc=_iso(start),
-        end_utc=_iso(start + TimeDelta(scans[-1]["stop"] if scans else 0.0, format="sec")),
-        total_slew_deg=float(sum(p.extra["slew_deg"] for p in out)),
-        total_slew_s=float(sum(s["slew"] for s in scans)),
-        total_exposure_s=float(sum(p.exposure_s for p in sched)),
-        idle_s=float(sum(s["wait"] for s in scans)),
-        slew_in_budget=bool(settings.slew_in_budget),
-        budget_s=budget,
-        order_by=settings.order_by,
-        ordering=ordering,
-        rise_wait=bool(settings.rise_wait),
-        n_scheduled=len(tscans),
-        scheduled_probability=float(sum(p.probability for p in sched)),
-        left_out=_reason_counts(left_sorted),
-        left_out_pointings=[{"name": pts[k].name, "reason": r} for k, r in left_sorted],
-        time_freed_s=float(sum(pts[k].exposure_s for k, _ in left_sorted)),
+        start_utc=iso(start), end_utc=iso(start + TimeDelta(end_s, format="sec")),
+        total_slew_deg=float(sum(s.slew_deg for s in scans)),
+        total_slew_s=float(sum(s.slew_s for s in scans)),
+        total_exposure_s=float(sum(s.exposure_s for s in tscans)),
+        idle_s=float(sum(s.wait_s for s in scans)),
+        block_used_s=end_s,
+        slew_in_budget=bool(ctx["settings"].slew_in_budget), budget_s=ctx["budget"],
+        order_by=ctx["settings"].order_by, ordering=ordering, rise_wait=bool(ctx["settings"].rise_wait),
+        n_scheduled=len(kept), scheduled_probability=float(sum(p.probability for p in kept)),
+        left_out=counts, left_out_pointings=[{"name": pointings[pi].name, "reason": r} for pi, r in left_sorted],
+        time_freed_s=float(sum(pointings[pi].exposure_s for pi, _ in left_sorted)),
+        cut_iterations=iterations,
     )
     if cal_info is not None:
         from .calibrators.schedule import calibrator_summary
 
-        summary.update(calibrator_summary(cal_info, scans, out, n))
-    return Plan(pointings=out, summary=summary)
+        summary.update(calibrator_summary(cal_info, scans))
+    else:
+        summary.pop("calibrators", None)
+        summary.update(total_calibrator_s=0.0, setup_s=0.0)
+    return Plan(pointings=kept, summary=summary, scans=scans).recount()
 
 
-def _nnls(idx, sky, ra, dec, exp, release, set_s, budget, settings, model, cur):
+def _nnls(idx, sky, ra, dec, exp, release, set_s, budget, settings, model, cur, max_seconds=None):
     """NNLS order (positions into ``idx``) with set times as deadlines."""
     m = idx.size
     if m == 0:
@@ -441,80 +465,12 @@ def _nnls(idx, sky, ra, dec, exp, release, set_s, budget, settings, model, cur):
     t0 = 0.0
     if cur is not None:
         az, el = sky(idx[s0], 0.0)
-        t0 = float(model.move_time(_wrap_delta(cur[0], az), el - cur[1]))
+        t0 = float(model.move_time(wrap_delta(cur[0], az), el - cur[1]))
     if not np.maximum(rel[s0], t0) + exp[idx[s0]] <= deadline[s0]:
         s0 = None
     order, dropped = nnls_order(cost, s0, deadline=deadline, duration=exp[idx], time_cost=tc,
-                                t0=t0, release=rel, max_seconds=settings.max_seconds)
+                                t0=t0, release=rel, max_seconds=settings.max_seconds if max_seconds is None else max_seconds)
     # the dropped go last: the timeline gives each its reason (or fits it after all)
     return np.concatenate([order, dropped]).astype(np.intp)
 
 
-def _time_scan(k, t, cur, sky, antenna, exposure, release):
-    """Slew, wait and track of scan ``k`` when the previous one ends at ``t``."""
-    n_track = int(max(2, np.ceil(exposure / 60.0) + 1))  # a sample a minute at least
-    begin = max(t, release)
-    for _ in range(5):
-        az, el = sky(k, begin + np.linspace(0.0, exposure, n_track))
-        az0u, az1u, slew = antenna.approach(az, el[0], cur)
-        new_begin = max(t + slew, release)
-        if abs(new_begin - begin) < 1e-6:
-            break
-        begin = new_begin
-    wait = max(0.0, release - (t + slew))
-    return {"begin": t + slew + wait, "slew": slew, "wait": wait,
-            "az_start": az0u, "el_start": float(el[0]), "az_end": az1u, "el_end": float(el[-1])}
-
-
-def _iso(t):
-    t = Time(t).utc
-    t.precision = 3
-    return t.isot
-
-
-def _build(plan, pts, scans, left, tel, start, set_s):
-    """The scheduled pointings with their timeline in ``extra``."""
-    if not scans:
-        return []
-    ks = np.array([s["k"] for s in scans])
-    t_start = start + TimeDelta(np.array([s["begin"] for s in scans]), format="sec")
-    t_stop = start + TimeDelta(np.array([s["stop"] for s in scans]), format="sec")
-    ra = np.array([pts[k].ra_deg for k in ks])
-    dec = np.array([pts[k].dec_deg for k in ks])
-    az_s, el_s = _altaz_pairs(tel, ra, dec, t_start)
-    az_e, el_e = _altaz_pairs(tel, ra, dec, t_stop)
-    with _quiet_iers():
-        lst = t_start.sidereal_time("apparent", longitude=tel.location.lon).hour
-    slew_deg = np.zeros(ks.size)
-    if ks.size > 1:
-        slew_deg[1:] = great_circle_deg(ra[:-1], dec[:-1], ra[1:], dec[1:])
-    out = []
-    for i, (s, k) in enumerate(zip(scans, ks)):
-        p = pts[k]
-        # azimuths on the cable-wrap side the timeline chose
-        az0 = s["az_start"] + _wrap_delta(s["az_start"], az_s[i])
-        az1 = s["az_end"] + _wrap_delta(s["az_end"], az_e[i])
-        st = set_s[k]
-        extra = dict(p.extra)
-        extra.update(
-            start_utc=_iso(t_start[i]), stop_utc=_iso(t_stop[i]), lst_start_h=float(lst[i]),
-            slew_deg=float(slew_deg[i]), slew_s=float(s["slew"]), wait_s=float(s["wait"]),
-            **({"overhead_s": float(s["overhead"])} if "overhead" in s else {}),
-            az_start_deg=float(az0), el_start_deg=float(el_s[i]),
-            az_end_deg=float(az1), el_end_deg=float(el_e[i]),
-            set_utc="" if not np.isfinite(st) else _iso(start + TimeDelta(st, format="sec")),
-        )
-        out.append(dataclasses.replace(p, extra=extra))
-    return out
-
-
-def _altaz_pairs(tel, ra, dec, times, chunk=256):
-    """:func:`~piso.visibility.altaz` of target i at time i (diagonal, in chunks)."""
-    az = np.empty(ra.size)
-    el = np.empty(ra.size)
-    for a in range(0, ra.size, chunk):
-        b = min(a + chunk, ra.size)
-        A, E = altaz(tel, ra[a:b], dec[a:b], times[a:b])
-        az[a:b] = np.diagonal(A)
-        el[a:b] = np.diagonal(E)
-    return az, el

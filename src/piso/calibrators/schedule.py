@@ -40,8 +40,8 @@ import numpy as np
 from astropy.time import TimeDelta
 
 from ..errors import PisoError
+from ..observing.timeline import BUDGET, SETS, Sky, time_scan
 from ..ordering import nnls_order
-from ..plan import GALAXY_FIELDS, Pointing
 from ..slew import great_circle_deg
 from .flux import standard_flux
 from .readers import vlbi_flux
@@ -56,19 +56,14 @@ from .select import (
     vlbi_candidates,
 )
 
-__all__ = ["calibrator_timeline", "calibrator_summary", "split_long_targets", "NO_CAL", "CAL_DOWN",
-           "TOO_LONG"]
+__all__ = ["calibrator_timeline", "calibrator_summary", "split_limit_s", "NO_CAL", "CAL_DOWN", "TOO_LONG"]
 
 NO_CAL = "no phase calibrator"
 CAL_DOWN = "no phase calibrator up"
 TOO_LONG = "longer than the phase-calibrator cycle"
 SPLIT_SHARE = 0.75
-
-
-def _empty_galaxies():
-    g = {k: np.array([]) for k in GALAXY_FIELDS}
-    g["id"] = np.array([], dtype=str)
-    return g
+HOLD_SLEW_S = 120.0
+"""Time kept between a held opening calibrator scan and the rise of its target (slews)."""
 
 
 def _band_of(tel, calset, band):
@@ -78,25 +73,15 @@ def _band_of(tel, calset, band):
     return tel.band(b)
 
 
-def split_long_targets(pts, tel, calset, band):
-    """Split targets longer than 75 % of the cycle into equal parts (see module docstring)."""
+def split_limit_s(tel, calset, band):
+    """Longest target scan between two phase-calibrator visits: 75 % of the cycle (inf: no split).
+
+    A longer pointing is split into equal parts of whole seconds by
+    :func:`piso.schedule.split_exposure`, each in its own sub-block; the parts are kept
+    or dropped together.
+    """
     cs = resolve_settings(calset, tel, _band_of(tel, calset, band).name)
-    if not cs.split_long:
-        return list(pts)
-    limit = SPLIT_SHARE * cs.cycle_s
-    out = []
-    for p in pts:
-        if p.extra.get("kind", "target") != "target" or p.exposure_s <= limit:
-            out.append(p)
-            continue
-        m = int(np.ceil(p.exposure_s / limit))
-        for i in range(m):
-            extra = dict(p.extra, part=i + 1, n_parts=m)
-            out.append(dataclasses.replace(
-                p, exposure_s=p.exposure_s / m, probability=p.probability / m,
-                beam_probability=p.beam_probability / m,
-                galaxies=p.galaxies if i == 0 else _empty_galaxies(), extra=extra))
-    return out
+    return SPLIT_SHARE * cs.cycle_s if cs.split_long else np.inf
 
 
 class _Fail(Exception):
@@ -104,21 +89,25 @@ class _Fail(Exception):
         self.reason = reason
 
 
-def calibrator_timeline(pts, idx, tel, model, antenna, start, budget, settings, calset, band, ra, dec,
-                        exp, release, set_s, cur, left, ranked, *, nnls, time_scan, sky_class):
+def calibrator_timeline(units, idx, tel, model, antenna, start, budget, settings, calset, band, ra, dec,
+                        exp, release, set_s, cur, left, ranked, *, nnls, max_seconds=None):
     """Scans (targets and calibrators) of a block; see the module docstring.
 
-    Returns ``(scans, info)``: scans as :func:`piso.schedule.schedule_plan` builds them
-    (``k`` < len(pts) for targets, above for calibrators), and ``info`` with the
-    calibrator pointings, their set times and what was chosen.
+    Parameters are the target units of :func:`piso.schedule.schedule_plan` (``units``,
+    their positions, exposures, release and set times) and the rows ``idx`` to place.
+    Returns ``(scans, info)``: raw timed scans (``k`` < len(units) for targets, above
+    for calibrators), and ``info`` with the calibrator units, their set times and what
+    was chosen. Targets that cannot be placed are appended to ``left`` with a reason.
     """
-    from ..schedule import BUDGET, SETS
     from ..visibility import observable_window, rise_set
+
+    sky_class = Sky
+    max_seconds = settings.max_seconds if max_seconds is None else max_seconds
 
     band_obj = _band_of(tel, calset, band)
     cs = resolve_settings(calset, tel, band_obj.name)
     freq = float(band_obj.frequency.to_value("GHz"))
-    n = len(pts)
+    n = len(units)
     notes = []
     end = start + TimeDelta(budget + (0.0 if settings.slew_in_budget else 4 * 3600.0), format="sec")
     horizon = settings.horizon
@@ -197,17 +186,17 @@ def calibrator_timeline(pts, idx, tel, model, antenna, start, budget, settings, 
         c_set = np.where(np.asarray(w.observable, bool), c_set, -np.inf)  # declination limits, Sun
     all_rel = np.concatenate([release, c_rel])
     all_set = np.concatenate([set_s, c_set])
-    durations = np.concatenate([exp, np.full(m_p, cs.phase_scan_s), np.full(m_f, cs.flux_scan_s)])
+    phase_len, flux_len = float(np.ceil(cs.phase_scan_s)), float(np.ceil(cs.flux_scan_s))  # whole seconds
+    durations = np.concatenate([exp, np.full(m_p, phase_len), np.full(m_f, flux_len)])
     P0, F0 = n, n + m_p
 
     # --- pointings of the calibrators
     cal_pts = []
     for j, c in enumerate(phase.cals):
-        cal_pts.append(_cal_pointing(c, "phase", cs.phase_scan_s, phase.code[j], phase.flux_jy[j],
-                                     intents="phase"))
+        cal_pts.append(_cal_unit(c, "phase", phase_len, phase.code[j], phase.flux_jy[j], intents="phase"))
     for c in fluxc:
-        cal_pts.append(_cal_pointing(c, "flux", cs.flux_scan_s, "flux standard",
-                                     standard_flux(c, freq, cs.epoch), intents="flux,bandpass"))
+        cal_pts.append(_cal_unit(c, "flux", flux_len, "flux standard", standard_flux(c, freq, cs.epoch),
+                                 intents="flux,bandpass"))
 
     # --- order of the targets
     pos = {int(k): i for i, k in enumerate(idx)}  # target index -> row in idx
@@ -223,13 +212,13 @@ def calibrator_timeline(pts, idx, tel, model, antenna, start, budget, settings, 
         ordering = "nnls+calibrators"
     else:
         seq = _clustered_order(ok_t, t_cal, pos, sky, model, all_set, all_rel, durations, P0, cs,
-                               settings.max_seconds, budget)
+                               max_seconds, budget)
         ordering = "clustered"
 
     # --- the walk
     W = _Walk(sky, antenna, durations, all_rel, all_set, budget, settings, cs, time_scan, cur, n)
     scans = []
-    setup = float(cs.setup_s)
+    setup = float(np.ceil(cs.setup_s))
     W.t = setup
     W.used = setup
     flux_start = flux_end = None
@@ -274,10 +263,12 @@ def calibrator_timeline(pts, idx, tel, model, antenna, start, budget, settings, 
                 if c < 0 or (open_cal == c and pending == 0):
                     continue  # the same as A
                 close = [P0 + open_cal] if (open_cal is not None and pending > 0) else []
-                opener = [] if (close and open_cal == c) else [P0 + c]
+                rising = all_rel[k] > W.t + HOLD_SLEW_S  # not up yet: wait, then open just before it rises
+                opener = [] if (close and open_cal == c and not rising) else [P0 + c]
                 pre = close + opener
+                hold = (len(pre) - 1, all_rel[k] - durations[P0 + c] - HOLD_SLEW_S) if rising else None
                 try:
-                    got = W.sim(pre + [k, P0 + c] + tail_end, ref_index=len(pre) - 1)
+                    got = W.sim(pre + [k, P0 + c] + tail_end, ref_index=len(pre) - 1, hold=hold)
                 except _Fail as f:
                     reasons.append(TOO_LONG if f.reason == "cycle" else f.reason)
                     continue
@@ -303,7 +294,7 @@ def calibrator_timeline(pts, idx, tel, model, antenna, start, budget, settings, 
         s.setdefault("overhead", 0.0)
     if scans:
         scans[0]["overhead"] = setup
-    info = {"pointings": cal_pts, "set_s": c_set, "ordering": ordering, "settings": cs, "phase": phase,
+    info = {"units": cal_pts, "set_s": c_set, "ordering": ordering, "settings": cs, "phase": phase,
             "flux": fluxc, "notes": notes, "setup_s": setup, "n_targets": n,
             "target_cal": {int(k): (int(t_cal[i]), float(t_sep[i])) for i, k in enumerate(idx)},
             "P0": P0, "F0": F0, "freq_ghz": freq}
@@ -322,12 +313,12 @@ def _record_flux(c, band, freq):
     return s
 
 
-def _cal_pointing(c, kind, length, code, flux, intents):
-    extra = {"kind": kind, "intents": intents, "calibrator_catalog": c.catalog,
-             "calibrator_aliases": ",".join(c.aliases), "calibrator_code": code,
-             "calibrator_flux_jy": float(flux) if np.isfinite(flux) else None}
-    return Pointing(name=c.name, ra_deg=float(c.ra_deg), dec_deg=float(c.dec_deg), exposure_s=float(length),
-                    probability=0.0, beam_probability=0.0, galaxies=_empty_galaxies(), extra=extra)
+def _cal_unit(c, kind, length, code, flux, intents):
+    extra = {"intents": intents, "calibrator_catalog": c.catalog, "calibrator_aliases": ",".join(c.aliases),
+             "calibrator_code": code, "calibrator_flux_jy": float(flux) if np.isfinite(flux) else None}
+    return {"name": c.name, "kind": kind, "pointing": "", "ra_deg": float(c.ra_deg), "dec_deg": float(c.dec_deg),
+            "exposure_s": float(length), "part": 1, "n_parts": 1, "probability": 0.0, "n_galaxies": 0,
+            "extra": extra}
 
 
 def _up_at_end(W, k, budget):
@@ -346,21 +337,26 @@ class _Walk:
         self.n_targets = n_targets
         self.t, self.used, self.cur = 0.0, 0.0, cur
 
-    def sim(self, ks, ref=None, ref_index=None):
+    def sim(self, ks, ref=None, ref_index=None, hold=None):
         """Time scans ``ks`` in turn from the current state; `_Fail` if one cannot be done.
 
         The first calibrator scan after a target must begin at most a cycle after
         ``ref`` (a stop time), or after the stop of ``ks[ref_index]``. A last scan that is
         a calibrator not up then (the end flux scan) is dropped instead of failing.
+        ``hold = (j, t)``: scan ``ks[j]`` (a calibrator opening the sub-block of a target
+        that has not risen yet) begins no earlier than ``t``, the antenna waiting before it.
         """
         t, used, cur = self.t, self.used, self.cur
         out = []
         seen_target = False
         for j, k in enumerate(ks):
             is_cal = k >= self.n_targets
-            scan = self.time_scan(k, t, cur, self.sky, self.antenna, self.dur[k], self.rel[k])
+            held = hold is not None and j == hold[0]
+            rel = max(self.rel[k], hold[1]) if held else self.rel[k]
+            scan = self.time_scan(k, t, cur, self.sky, self.antenna, self.dur[k], rel)
             stop = scan["begin"] + self.dur[k]
-            if is_cal and (scan["wait"] > 1e-6 or stop > self.set[k] + 1e-6):
+            if is_cal and ((scan["wait"] > 1e-6 and not (held and self.rel[k] <= rel))
+                           or stop > self.set[k] + 1e-6):
                 if j == len(ks) - 1 and j > 0 and ks[j - 1] >= self.n_targets and k != ks[j - 1]:
                     return out  # optional end flux scan: left out, noted by the caller
                 raise _Fail(CAL_DOWN)
@@ -394,7 +390,13 @@ class _Walk:
 
 def _clustered_order(ok_t, t_cal, pos, sky, model, all_set, all_rel, dur, P0, cs, max_seconds, budget):
     """Targets grouped by phase calibrator; groups by NNLS (deadline: earliest set);
-    NNLS open path from the calibrator inside each group."""
+    an NNLS open path inside each group.
+
+    The paper's start rule holds with calibrators: the first group is the one holding the
+    earliest-setting target among those that can start earliest (all those up at the
+    block start, if any is), and each group's path begins with its earliest-setting target
+    among those that can start earliest.
+    """
     if ok_t.size == 0:
         return []
     groups = {}
@@ -403,6 +405,15 @@ def _clustered_order(ok_t, t_cal, pos, sky, model, all_set, all_rel, dur, P0, cs
     cals = sorted(groups)
     g = len(cals)
     budget_share = max_seconds / (g + 1)
+
+    def first_of(mem):
+        mem = np.asarray(mem)
+        up = np.maximum(all_rel[mem], 0.0)
+        cand = mem[up <= up.min() + 1e-9]
+        return int(cand[np.argmin(all_set[cand])])
+
+    lead = first_of(ok_t)
+    lead_group = cals.index(int(t_cal[pos[lead]]))
     # cluster order
     if g > 1:
         cidx = np.array([P0 + c for c in cals])
@@ -415,8 +426,8 @@ def _clustered_order(ok_t, t_cal, pos, sky, model, all_set, all_rel, dur, P0, cs
                          for c in cals])
         dl = np.array([min(all_set[groups[c]].min(), all_set[P0 + c]) for c in cals])
         rel = np.array([max(all_rel[groups[c]].min(), all_rel[P0 + c], 0.0) for c in cals])
-        corder, dropped = nnls_order(tc, None, deadline=np.maximum(dl, work + rel), duration=work, time_cost=tc,
-                                     release=rel, max_seconds=budget_share)
+        corder, dropped = nnls_order(tc, lead_group, deadline=np.maximum(dl, work + rel), duration=work,
+                                     time_cost=tc, release=rel, max_seconds=budget_share)
         corder = np.concatenate([corder, dropped]).astype(int)
         works = dict(zip(cals, work))
     else:
@@ -428,45 +439,35 @@ def _clustered_order(ok_t, t_cal, pos, sky, model, all_set, all_rel, dur, P0, cs
         c = cals[int(ci)]
         mem = groups[c]
         if len(mem) > 1:
-            nodes = np.array([P0 + c] + mem)
+            nodes = np.array(mem)
             az, el = sky(nodes, t_est)
             tc = model.pairwise(az, el)
-            rel_n = all_rel[nodes].copy()
-            rel_n[0] = -np.inf
-            order, dropped = nnls_order(tc, 0, duration=dur[nodes], time_cost=tc, release=rel_n, t0=t_est,
-                                        max_seconds=budget_share)
+            s0 = int(np.flatnonzero(nodes == (lead if c == cals[lead_group] else first_of(mem)))[0])
+            order, dropped = nnls_order(tc, s0, duration=dur[nodes], time_cost=tc, release=all_rel[nodes],
+                                        t0=t_est, max_seconds=budget_share)
             order = np.concatenate([order, dropped])
-            mem = [int(nodes[o]) for o in order if o != 0]
+            mem = [int(nodes[o]) for o in order]
         seq += mem
         t_est += works[c]
     return seq
 
 
-def calibrator_summary(info, scans, out, n):
-    """Summary keys of a calibrator-aware schedule."""
+def calibrator_summary(info, scans):
+    """Summary keys of a calibrator-aware block, from its scans."""
     cs = info["settings"]
-    for sc, p in zip(scans, out):
-        if "phase_cal" in sc:
-            c = info["pointings"][sc["phase_cal"] - info["P0"]]
-            p.extra["phase_calibrator"] = c.name
-            p.extra["phase_calibrator_sep_deg"] = float(great_circle_deg(p.ra_deg, p.dec_deg, c.ra_deg, c.dec_deg))
-    kinds = [p.extra.get("kind", "target") for p in out]
-    cal_s = float(sum(p.exposure_s for p, kd in zip(out, kinds) if kd != "target"))
-    counts = {}
-    for p, kd in zip(out, kinds):
-        if kd != "target":
-            counts[p.name] = counts.get(p.name, 0) + 1
-    serves = {}
-    for p, kd in zip(out, kinds):
-        if kd == "target" and p.extra.get("phase_calibrator"):
-            serves[p.extra["phase_calibrator"]] = serves.get(p.extra["phase_calibrator"], 0) + 1
-    chosen = []
-    for p in out:
-        if p.extra.get("kind", "target") != "target" and p.name not in {c["name"] for c in chosen}:
-            chosen.append({"name": p.name, "kind": p.extra["kind"], "catalog": p.extra["calibrator_catalog"],
-                           "aliases": p.extra["calibrator_aliases"], "code": p.extra["calibrator_code"],
-                           "flux_jy": p.extra["calibrator_flux_jy"], "n_scans": counts[p.name],
-                           "n_target_scans": serves.get(p.name, 0)})
+    counts, serves, chosen = {}, {}, []
+    for s in scans:
+        if s.kind != "target":
+            counts[s.name] = counts.get(s.name, 0) + 1
+        elif s.extra.get("phase_calibrator"):
+            serves[s.extra["phase_calibrator"]] = serves.get(s.extra["phase_calibrator"], 0) + 1
+    for s in scans:
+        if s.kind != "target" and s.name not in {c["name"] for c in chosen}:
+            e = s.extra
+            chosen.append({"name": s.name, "kind": s.kind, "catalog": e.get("calibrator_catalog"),
+                           "aliases": e.get("calibrator_aliases"), "code": e.get("calibrator_code"),
+                           "flux_jy": e.get("calibrator_flux_jy"), "n_scans": counts[s.name],
+                           "n_target_scans": serves.get(s.name, 0)})
     setts = {k: getattr(cs, k) for k in ("band", "config", "cycle_s", "phase_scan_s", "flux_scan_s", "setup_s",
                                          "min_flux_jy", "max_separation_deg", "merge_slack_deg", "codes",
                                          "phase_calibrator", "flux_calibrator", "flux_at", "ordering",
@@ -474,7 +475,6 @@ def calibrator_summary(info, scans, out, n):
     return {
         "calibrators": {"settings": setts, "defaults_sources": dict(cs.sources), "chosen": chosen,
                         "notes": list(info["notes"]), "frequency_ghz": info["freq_ghz"]},
-        "total_calibrator_s": cal_s,
-        "n_calibrator_scans": int(sum(1 for kd in kinds if kd != "target")),
+        "total_calibrator_s": float(sum(s.exposure_s for s in scans if s.kind != "target")),
         "setup_s": float(info["setup_s"]) if scans else 0.0,
     }

@@ -66,8 +66,10 @@ def add_parser(sub):
     e.add_argument("--min-exposure", type=quantity(u.s, "--min-exposure"), default="60s",
                    help="shortest scan")
     s = p.add_argument_group("method")
-    s.add_argument("--method", default="piso", choices=["piso", "ranked", "both"],
-                   help="PISO, the galaxy-ranked baseline, or both side by side")
+    s.add_argument("--method", default="piso", choices=["piso", "ranked", "ranked-slowest", "both"],
+                   help="PISO; ranked = the paper's galaxy-ranked baseline (beams on galaxies in decreasing "
+                        "probability, each its central galaxy's time); ranked-slowest = each beam the time of "
+                        "the slowest galaxy it reaches; both = PISO and ranked side by side")
     s.add_argument("--objective", default="rate", choices=["rate", "rate-unweighted", "probability"],
                    help="beam objective: rate = beam probability (response-weighted, paper Eq. 3) per "
                         "second; rate-unweighted = probability per second; probability = most probable beam")
@@ -138,7 +140,7 @@ def _outputs(path, methods):
         raise PisoError(f"{path}: -o takes a .ecsv or .json plan file (telescope formats: --export)")
     out = {methods[0]: path}
     if len(methods) > 1:
-        out["ranked"] = path.with_name(f"{path.stem}.ranked{path.suffix}")
+        out[methods[1]] = path.with_name(f"{path.stem}.{methods[1]}{path.suffix}")
     return out
 
 
@@ -182,7 +184,10 @@ def run(args):
 
         table = schedule_table(plans[methods[0]])
         for fmt, path in exports:
-            texts.update(render_schedule(table, fmt, path))
+            if fmt in ("json", "ecsv"):  # the one plan-file contract, as -o writes it
+                texts[path] = plans[methods[0]].to_json() if fmt == "json" else plans[methods[0]].to_ecsv()
+            else:
+                texts.update(render_schedule(table, fmt, path))
     for m, path in outputs.items():
         texts[path] = plans[m].to_json() if path.suffix.lower() == ".json" else plans[m].to_ecsv()
     for written in write_files(texts, force=args.force):

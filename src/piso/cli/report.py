@@ -21,7 +21,9 @@ def summary_rows(plan):
         ("region", f"{reg.get('level', 0):.0%} volume: {reg.get('n_galaxies', 0)} galaxies, "
                    f"{reg.get('area_deg2', float('nan')):.1f} deg2, "
                    f"{reg.get('distance_mean_mpc', float('nan')):.0f} +- {reg.get('distance_std_mpc', float('nan')):.0f} Mpc"),
-        ("pointings", s.get("n_pointings", 0)),
+        ("pointings", f"{s.get('n_pointings', 0)} (whole): "
+                      f"{s.get('n_scans', s.get('n_pointings', 0)) - s.get('n_calibrator_scans', 0)} target scans"
+                      + (f" + {s['n_calibrator_scans']} calibrator scans" if s.get("n_calibrator_scans") else "")),
         ("galaxies covered", s.get("n_galaxies", 0)),
         ("probability covered", f"{s.get('probability', 0):.4f}  (galaxy-weighted; region holds "
                                 f"{reg.get('probability', float('nan')):.4f})"),
@@ -31,6 +33,16 @@ def summary_rows(plan):
     if "start_utc" in s:
         rows.append(("block", f"{str(s['start_utc'])[:19]} to {str(s.get('end_utc', ''))[:19]} UTC; "
                               f"slews {'inside' if s.get('slew_in_budget') else 'outside'} the budget"))
+    if "region_probability_up" in s:
+        reg_p = reg.get("probability") or float("nan")
+        rows.append(("region up in the block", f"{s['region_probability_up']:.4f} of the region's "
+                                               f"{reg_p:.4f} ({s['region_probability_up'] / reg_p:.0%})"
+                     if reg_p == reg_p and reg_p > 0 else f"{s['region_probability_up']:.4f}"))
+    if "block_used_s" in s:
+        rows.append(("block used", f"{_fmt_time(s['block_used_s'])} of {_fmt_time(s.get('budget_s', 0))}: "
+                                   f"targets {_fmt_time(s.get('total_exposure_s', 0))}, calibrators "
+                                   f"{_fmt_time(s.get('total_calibrator_s', 0))}, slews "
+                                   f"{_fmt_time(s.get('total_slew_s', 0))}, waits {_fmt_time(s.get('idle_s', 0))}"))
     if "total_slew_deg" in s:
         rows.append(("total slew", f"{s['total_slew_deg']:.1f} deg, {_fmt_time(s.get('total_slew_s', 0))}"
                                    f"; idle {_fmt_time(s.get('idle_s', 0))}"))
@@ -50,29 +62,33 @@ def summary_rows(plan):
 
 
 def print_plan(plan, out, *, pointings=True, summary=True):
-    """Pointings (one line each, in observing order once scheduled) and the summary."""
+    """Scans in observing order once scheduled (else the pointings) and the summary."""
     s = plan.summary
     if pointings:
-        scheduled = bool(plan.pointings) and "start_utc" in plan.pointings[0].extra
-        print(f"# {s.get('method', '').upper()} plan: {len(plan.pointings)} pointings"
-              + (" in observing order" if scheduled else ""), file=out)
-        head = f"{'name':6s} {'RA (deg)':>10s} {'Dec (deg)':>10s} {'time (s)':>9s} {'galaxies':>8s} " \
-               f"{'prob':>9s} {'cum. prob':>9s}"
-        if scheduled:
-            head += f"  {'start (UTC)':19s} {'LST':>5s} {'az':>6s} {'el':>5s} {'slew':>6s} {'slew s':>6s}"
-        print(head, file=out)
-        cum = 0.0
-        for p in plan.pointings:
-            cum += p.probability
-            line = (f"{p.name:6s} {p.ra_deg:10.5f} {p.dec_deg:+10.5f} {p.exposure_s:9.0f} "
-                    f"{p.n_galaxies:8d} {p.probability:9.2e} {cum:9.4f}")
-            if scheduled:
-                e = p.extra
-                lst = float(e.get("lst_start_h", float("nan")))
-                line += (f"  {str(e['start_utc'])[:19]:19s} {int(lst):02d}:{int(60 * (lst % 1)):02d} "
-                         f"{float(e['az_start_deg']):6.1f} {float(e['el_start_deg']):5.1f} "
-                         f"{float(e['slew_deg']):5.2f}d {float(e['slew_s']):6.0f}")
-            print(line, file=out)
+        if plan.scheduled:
+            print(f"# {s.get('method', '').upper()} plan: {len(plan.pointings)} pointings, "
+                  f"{len(plan.scans)} scans in observing order", file=out)
+            print(f"{'scan':12s} {'kind':6s} {'RA (deg)':>10s} {'Dec (deg)':>10s} {'time (s)':>8s} "
+                  f"{'galaxies':>8s} {'prob':>9s} {'cum. prob':>9s}  {'start (UTC)':19s} {'LST':>5s} "
+                  f"{'az':>6s} {'el':>5s} {'slew':>6s} {'slew s':>6s} {'wait s':>6s}", file=out)
+            cum = 0.0
+            for sc in plan.scans:
+                cum += sc.probability
+                label = sc.name + (f" {sc.part}/{sc.n_parts}" if sc.n_parts > 1 else "")
+                lst = sc.lst_start
+                print(f"{label:12s} {sc.kind:6s} {sc.ra_deg:10.5f} {sc.dec_deg:+10.5f} {sc.exposure_s:8.0f} "
+                      f"{sc.n_galaxies:8d} {sc.probability:9.2e} {cum:9.4f}  {sc.start_utc[:19]:19s} "
+                      f"{int(lst):02d}:{int(60 * (lst % 1)):02d} {sc.az_start_deg:6.1f} {sc.el_start_deg:5.1f} "
+                      f"{sc.slew_deg:5.2f}d {sc.slew_s:6.0f} {sc.wait_s:6.0f}", file=out)
+        else:
+            print(f"# {s.get('method', '').upper()} plan: {len(plan.pointings)} pointings", file=out)
+            print(f"{'name':6s} {'RA (deg)':>10s} {'Dec (deg)':>10s} {'time (s)':>9s} {'galaxies':>8s} "
+                  f"{'prob':>9s} {'cum. prob':>9s}", file=out)
+            cum = 0.0
+            for p in plan.pointings:
+                cum += p.probability
+                print(f"{p.name:6s} {p.ra_deg:10.5f} {p.dec_deg:+10.5f} {p.exposure_s:9.0f} "
+                      f"{p.n_galaxies:8d} {p.probability:9.2e} {cum:9.4f}", file=out)
     if summary:
         print(f"# summary ({s.get('method', '')})", file=out)
         for k, v in summary_rows(plan):

@@ -156,25 +156,22 @@ def example_schedule(telescope="vla", *, scheduled=True):
 
 
 def schedule_table(plan):
-    """The schedule table the exporters take, from a :class:`~piso.plan.Plan`.
+    """The schedule table the exporters take, from a :class:`~piso.plan.Plan`: its scans.
 
-    Scheduled plans carry times, slews and LSTs; an unscheduled plan gives
-    rows without them (only the tabular formats accept it).
+    One row per scan in observing order (:meth:`piso.plan.Plan.scans_table`: ``name``,
+    ``kind``, ``pointing``, ``ra_deg``, ``dec_deg``, ``exposure_s``, ``start_utc``,
+    ``stop_utc``, ``slew_s``, ``lst_start``, ``probability``, ``n_galaxies``, calibrator
+    details...). A scheduled plan carries times, slews and LSTs; an unscheduled plan gives
+    one row per pointing without them (only the tabular formats accept it).
     """
-    rows = plan.pointings
-    table = Table()
-    table["name"] = [p.name for p in rows]
-    table["ra_deg"] = np.array([p.ra_deg for p in rows], dtype=float)
-    table["dec_deg"] = np.array([p.dec_deg for p in rows], dtype=float)
-    table["kind"] = [str(p.extra.get("kind", "target")) for p in rows]
-    table["exposure_s"] = np.array([p.exposure_s for p in rows], dtype=float)
-    if rows and "start_utc" in rows[0].extra:
-        table["start_utc"] = [str(p.extra["start_utc"]) for p in rows]
-        table["stop_utc"] = [str(p.extra["stop_utc"]) for p in rows]
-        table["slew_s"] = np.array([float(p.extra.get("slew_s", 0.0)) for p in rows])
-        table["lst_start"] = np.array([float(p.extra.get("lst_start_h", np.nan)) for p in rows])
-    table["probability"] = np.array([p.probability for p in rows], dtype=float)
-    table["n_galaxies"] = np.array([p.n_galaxies for p in rows], dtype=int)
+    table = plan.scans_table()
+    for k in table.colnames:  # the exporters take plain columns (units: see piso.plan.UNITS)
+        table[k].unit = None
+    if not plan.scheduled:
+        for k in ("start_utc", "stop_utc", "slew_s", "lst_start", "slew_deg", "wait_s", "setup_s",
+                  "az_start_deg", "el_start_deg", "az_end_deg", "el_end_deg"):
+            if k in table.colnames:
+                table.remove_column(k)
     s = plan.summary
     table.meta.update({
         "telescope": s.get("telescope", ""), "band": s.get("band", ""), "event": s.get("event", ""),

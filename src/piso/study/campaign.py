@@ -234,7 +234,7 @@ def run_event(event: Event, settings: CampaignSettings, outdir=None):
                 plan = placed_to_plan(inputs, plan_ranked_central(
                     inputs.problem, inputs.search, settings.time_budget_s), m)
             else:
-                plan = run(inputs, m)
+                plan = run(inputs, "ranked-slowest" if m == "ranked" else m)  # campaign "ranked": slowest-galaxy time
             plans[m] = plan
             s = plan.summary
             slew, order = _slew(plan, m, settings.nnls_seconds)
