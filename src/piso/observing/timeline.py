@@ -118,7 +118,7 @@ def time_scan(k, t, cur, sky, antenna, exposure, release):
 
 def iso(t):
     t = Time(t).utc
-    t.precision = 0
+    t.precision = 3
     return t.isot
 
 
@@ -154,8 +154,13 @@ def make_scans(raw, units, tel, start, set_s):
     start_iso = [iso(x) for x in t_start]
     stop_iso = [iso(x) for x in t_stop]
     out = []
+    seen = {}  # parts are numbered in observing order
     for i, (s, k) in enumerate(zip(raw, ks)):
         un = units[k]
+        if un["kind"] == "target":
+            seen[un["pointing"]] = part = seen.get(un["pointing"], 0) + 1
+        else:
+            part = 1
         extra = dict(un.get("extra", {}))
         st = set_s[k]
         extra["set_utc"] = "" if not np.isfinite(st) else iso(start + TimeDelta(float(st), format="sec"))
@@ -164,9 +169,9 @@ def make_scans(raw, units, tel, start, set_s):
             extra["phase_calibrator"] = c["name"]
             extra["phase_calibrator_sep_deg"] = float(great_circle_deg(un["ra_deg"], un["dec_deg"],
                                                                        c["ra_deg"], c["dec_deg"]))
-        last = un.get("part", 1) == un.get("n_parts", 1)
+        last = part == un.get("n_parts", 1)
         out.append(Scan(
-            name=un["name"], kind=un["kind"], pointing=un.get("pointing", ""), part=un.get("part", 1),
+            name=un["name"], kind=un["kind"], pointing=un.get("pointing", ""), part=part,
             n_parts=un.get("n_parts", 1), ra_deg=float(ra[i]), dec_deg=float(dec[i]),
             exposure_s=float(s["stop"] - s["begin"]), start_utc=start_iso[i], stop_utc=stop_iso[i],
             slew_s=float(s["slew"]), slew_deg=float(slew_deg[i]), wait_s=float(s["wait"]),
