@@ -48,9 +48,10 @@ def test_ecsv_round_trip_and_units(tmp_path):
     plan = Plan.read(tmp_path / "plan.ecsv")
     again = Plan.read(tmp_path / "plan.ecsv")
     assert plan.probability == pytest.approx(t.meta["summary"]["probability"])
-    assert [p.n_galaxies for p in plan.pointings] == list(t["n_galaxies"])
+    assert [p.n_galaxies for p in plan.pointings] == list(t.meta["pointings"]["n_galaxies"])
     assert again.n_galaxies == plan.n_galaxies
-    np.testing.assert_allclose(t["cumulative_time_s"][-1], plan.time_used_s)
+    assert all(k in ("target", "phase", "flux", "bandpass") for k in t["kind"])
+    np.testing.assert_allclose(np.sum(t["exposure_s"][t["kind"] == "target"]), plan.time_used_s)
 
 
 def test_no_overwrite_without_force(tmp_path):
@@ -132,7 +133,7 @@ def test_scheduled_plan_has_the_observing_fields(tmp_path):
     from astropy.time import Time
 
     stops = None
-    for p in doc["pointings"]:
+    for p in doc["scans"]:
         for key in ("start_utc", "stop_utc", "slew_deg", "slew_s", "az_start_deg", "el_start_deg",
                     "az_end_deg", "el_end_deg", "set_utc"):
             assert key in p
@@ -143,9 +144,10 @@ def test_scheduled_plan_has_the_observing_fields(tmp_path):
             assert abs((start - stops).sec - p["slew_s"] - p.get("wait_s", 0)) < 1e-3
         stops = stop
     lines = [x for x in (tmp_path / "plan.txt").read_text().splitlines() if x and x[0] not in "#*"]
-    assert len(lines) == len({p["name"] for p in doc["pointings"]}) and all(x.count(";") == 10 for x in lines)
-    kinds = [p.get("kind", "target") for p in doc["pointings"]]
-    assert "phase" in kinds and kinds.count("target") == s["n_pointings"]  # calibrators by default
+    assert len(lines) == len({p["name"] for p in doc["scans"]}) and all(x.count(";") == 10 for x in lines)
+    kinds = [p["kind"] for p in doc["scans"]]
+    assert "phase" in kinds and kinds.count("target") == s["n_scans"] - s["n_calibrator_scans"]
+    assert s["n_pointings"] == len(doc["pointings"]) == len({p["pointing"] for p in doc["scans"] if p["pointing"]})
     assert s["time_used_s"] + s["total_slew_s"] + s["idle_s"] + s["total_calibrator_s"] + s["setup_s"] \
         <= s["time_budget_s"] + 1e-6
 
