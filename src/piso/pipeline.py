@@ -333,8 +333,8 @@ def observe(inputs: Inputs, method, settings, *, iterations=4) -> Plan:
     cut of whole pointings by value when the block overruns). When overheads count in
     the budget the selection is made again with the block minus the overheads of the
     last schedule (slews, waits, calibrators, set-up), at most ``iterations`` times,
-    until nothing is cut or the selection budget no longer changes; the schedule with
-    the most probability is kept and every round is reported in
+    while that covers more probability and something was cut (the selection budget
+    only decreases, so the loop ends); every round is reported in
     ``summary["replan_iterations"]``.
     """
     from astropy.time import TimeDelta
@@ -357,8 +357,9 @@ def observe(inputs: Inputs, method, settings, *, iterations=4) -> Plan:
         rounds.append({"selection_budget_s": float(budget), "n_selected": len(plan.pointings),
                        "n_pointings": s["n_pointings"], "probability": s["probability"],
                        "n_cut": len(s.get("left_out_pointings", []))})
-        if best is None or s["probability"] > best.summary["probability"]:
-            best = sched
+        if best is not None and s["probability"] <= best.summary["probability"]:
+            break  # a smaller selection did no better: the first best stands
+        best = sched
         overhead = (s["total_slew_s"] * settings.slew_in_budget + s.get("idle_s", 0.0)
                     + s.get("total_calibrator_s", 0.0) + s.get("setup_s", 0.0))
         new_budget = float(np.floor(block - overhead))

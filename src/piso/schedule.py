@@ -287,29 +287,54 @@ def schedule_plan(plan, telescope, settings, *, budget_s, keep_order=False) -> P
                calset=calset, band=band, units=units, owner=owner, ra=ra, dec=dec, exp=exp,
                release=release, set_s=set_s, cur0=cur0, ranked=ranked, sky=sky)
     iterations = []
-    raw, cal_info, ordering = [], None, "rank" if ranked else "nnls"
+    raw, cal_info, ordering, seq = [], None, "rank" if ranked else "nnls", None
+    measured = False
     for it in range(MAX_CUTS + 1):
         idx = np.array([k for k in range(n) if int(owner[k]) not in dropped], dtype=np.intp)
-        max_s = settings.max_seconds if it == 0 else settings.max_seconds / 3
-        raw, left, cal_info, ordering = _one_block(ctx, idx, max_s)
+        max_s = settings.max_seconds
+        raw, left, cal_info, ordering, seq = _one_block(ctx, idx, max_s, seq=seq)
         done = {int(owner[s["k"]]) for s in raw if s["k"] < n}
         partial = {}
         for k, reason in left:
             partial.setdefault(int(owner[k]), reason)
         whole = _whole(raw, owner, units, n)
         incomplete = sorted((done - whole) | set(partial))
-        iterations.append({"n_pointings": len(whole), "n_left": len(incomplete),
+        reasons = {}
+        for pi in incomplete:
+            r = partial.get(pi, BUDGET)
+            reasons[r] = reasons.get(r, 0) + 1
+        iterations.append({"n_pointings": len(whole), "n_left": len(incomplete), "left": reasons,
                            "block_end_s": float(raw[-1]["stop"]) if raw else 0.0})
         if not incomplete:
+            # the pointings cut by value come back as fillers, after the ordered ones, where
+            # they fit whole (the scans before them are timed as they were)
+            fill = [k for k in range(n) if dropped.get(int(owner[k])) == BUDGET and units[k]["n_parts"] == 1]
+            if fill and iterations[-1]["block_end_s"] < budget - 60.0:
+                fill.sort(key=lambda k: -pointings[int(owner[k])].probability / max(exp[k], 1.0))
+                raw2, _, info2, _, _ = _one_block(ctx, idx, max_s, np.array(fill, dtype=np.intp), seq=seq)
+                back = _whole(raw2, owner, units, n) - whole
+                if back and {int(owner[s["k"]]) for s in raw2 if s["k"] < n} - whole <= back:
+                    raw, cal_info = raw2, info2
+                    for pi in back:
+                        del dropped[pi]
+                    iterations[-1]["filled"] = [pointings[pi].name for pi in sorted(back)]
             break
         budget_left = [pi for pi in incomplete if partial.get(pi, BUDGET) == BUDGET]
         for pi in incomplete:  # left out for a reason of their own (sets, no calibrator...)
             if pi not in budget_left:
                 dropped[pi] = partial[pi]
-        if budget_left:
-            cut = value_cut(raw, owner, units + (cal_info["units"] if cal_info else []), n, pointings,
+        if budget_left and not measured:
+            # the block without its end: every pointing's cost measured, then cut by value
+            measured = True
+            big = dict(ctx, budget=budget + 2 * float(exp.sum()) + 4 * 3600.0)
+            idx2 = np.array([k for k in range(n) if int(owner[k]) not in dropped], dtype=np.intp)
+            raw_b, _, info_b, _, _ = _one_block(big, idx2, max_s, seq=seq)
+            cut = value_cut(raw_b, owner, units + (info_b["units"] if info_b else []), n, pointings,
                             [pi for pi in range(len(pointings)) if pi not in dropped], budget_left, budget,
                             settings.slew_in_budget)
+        elif budget_left:  # the measured cut left a few out at the end: they go
+            cut = list(budget_left)
+        if budget_left:
             for pi in cut:
                 dropped[pi] = BUDGET
             iterations[-1]["dropped_by_value"] = [pointings[pi].name for pi in cut]
@@ -341,29 +366,49 @@ def _drop_orphan_calibrators(raw, n):
     return out
 
 
-def _one_block(ctx, idx, max_seconds):
-    """Order, (calibrators,) time the target units ``idx``: ``(raw scans, left, cal_info, ordering)``."""
+def _one_block(ctx, idx, max_seconds, fill=None, seq=None):
+    """Order, (calibrators,) time the target units ``idx``, then ``fill`` where they fit.
+
+    ``seq``: an earlier order (after a cut the block is re-timed in the same order, the
+    cut pointings taken out, so that the cut converges; the earliest-setting target that
+    can start first is moved to the front if it is not there). Returns ``(raw scans,
+    left, cal_info, ordering, order)``.
+    """
     settings, budget, n = ctx["settings"], ctx["budget"], len(ctx["units"])
     left = []
-    if idx.size == 0:
-        return [], left, None, "rank" if ctx["ranked"] else "nnls"
+    fill = np.zeros(0, dtype=np.intp) if fill is None else fill
+    if idx.size + fill.size == 0:
+        return [], left, None, "rank" if ctx["ranked"] else "nnls", []
     exp, release, set_s, sky = ctx["exp"], ctx["release"], ctx["set_s"], ctx["sky"]
+    if seq is not None:
+        keep = set(idx.tolist())
+        seq = [k for k in seq if k in keep]
+        if seq and not ctx["ranked"]:
+            arr = np.array(seq)
+            up = np.maximum(release[arr], 0.0)
+            cand = arr[up <= up.min() + 1e-9]
+            lead = int(cand[np.argmin(set_s[cand])])
+            seq = [lead] + [k for k in seq if k != lead]
     if ctx["calset"] is not None:
         from .calibrators.schedule import calibrator_timeline
 
         raw, info = calibrator_timeline(
             ctx["units"], idx, ctx["tel"], ctx["model"], ctx["antenna"], ctx["start"], budget, settings,
             ctx["calset"], ctx["band"], ctx["ra"], ctx["dec"], exp, release, set_s, ctx["cur0"], left,
-            ctx["ranked"], max_seconds=max_seconds,
+            ctx["ranked"], max_seconds=max_seconds, fill=fill, seq=seq,
             nnls=lambda ix, sky_: _nnls(ix, sky_, ctx["ra"], ctx["dec"], exp, release, set_s, budget, settings,
                                         ctx["model"], ctx["cur0"], max_seconds))
-        return raw, left, info, info["ordering"]
-    if ctx["ranked"]:
+        return raw, left, info, info["ordering"], info["seq"]
+    if seq is not None:
+        order, ordering = list(seq), "rank" if ctx["ranked"] else "nnls"
+    elif ctx["ranked"]:
         order, ordering = list(idx), "rank"
     else:
         order = list(idx[_nnls(idx, sky, ctx["ra"], ctx["dec"], exp, release, set_s, budget, settings,
                                ctx["model"], ctx["cur0"], max_seconds)])
         ordering = "nnls"
+    ordered = list(order)
+    order += list(fill)
     raw = []
     cur, t, used = ctx["cur0"], 0.0, 0.0
     for k in order:
@@ -378,7 +423,7 @@ def _one_block(ctx, idx, max_seconds):
             continue
         raw.append(dict(scan, k=k, stop=stop))
         used, cur, t = new_used, (scan["az_end"], scan["el_end"]), stop
-    return raw, left, None, ordering
+    return raw, left, None, ordering, ordered
 
 
 def _result(plan, ctx, raw, cal_info, ordering, dropped, iterations):

@@ -129,10 +129,14 @@ class SlewModel:
 
     @classmethod
     def from_telescope(cls, telescope) -> SlewModel:
-        """The slew model of a `~piso.telescopes.Telescope` (or its name)."""
-        from .telescopes import get_telescope
+        """The slew model of a `~piso.telescopes.Telescope` (by name: ``get_telescope(name).slew_model()``).
 
-        tel = get_telescope(telescope)
+        This module does not import :mod:`piso.telescopes` (the telescope imports its slew
+        model), so a name is not accepted here.
+        """
+        if isinstance(telescope, str):
+            raise TypeError("SlewModel.from_telescope takes a Telescope; use get_telescope(name).slew_model()")
+        tel = telescope
         return cls(
             az_rate=tel.az_rate.to_value(u.deg / u.s),
             el_rate=tel.el_rate.to_value(u.deg / u.s),

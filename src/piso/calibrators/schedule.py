@@ -63,6 +63,8 @@ CAL_DOWN = "no phase calibrator up"
 TOO_LONG = "longer than the phase-calibrator cycle"
 SPLIT_SHARE = 0.75
 HOLD_SLEW_S = 120.0
+DEFER_S = 600.0
+"""A target that rises later than this is taken after the targets up before it."""
 """Time kept between a held opening calibrator scan and the rise of its target (slews)."""
 
 
@@ -90,7 +92,7 @@ class _Fail(Exception):
 
 
 def calibrator_timeline(units, idx, tel, model, antenna, start, budget, settings, calset, band, ra, dec,
-                        exp, release, set_s, cur, left, ranked, *, nnls, max_seconds=None):
+                        exp, release, set_s, cur, left, ranked, *, nnls, max_seconds=None, fill=(), seq=None):
     """Scans (targets and calibrators) of a block; see the module docstring.
 
     Parameters are the target units of :func:`piso.schedule.schedule_plan` (``units``,
@@ -103,6 +105,8 @@ def calibrator_timeline(units, idx, tel, model, antenna, start, budget, settings
 
     sky_class = Sky
     max_seconds = settings.max_seconds if max_seconds is None else max_seconds
+    fill = [int(k) for k in fill]  # placed after the ordered targets, where they fit
+    idx = np.concatenate([np.asarray(idx, dtype=np.intp), np.asarray(fill, dtype=np.intp)])
 
     band_obj = _band_of(tel, calset, band)
     cs = resolve_settings(calset, tel, band_obj.name)
@@ -203,8 +207,16 @@ def calibrator_timeline(units, idx, tel, model, antenna, start, budget, settings
     for i, k in enumerate(idx):
         if t_cal[i] < 0:
             left.append((int(k), NO_CAL))
-    ok_t = np.array([int(k) for i, k in enumerate(idx) if t_cal[i] >= 0], int)
-    if ranked:
+    fill_set = set(fill)
+    ok_fill = [k for k in fill if t_cal[pos[k]] >= 0]
+    ok_t = np.array([int(k) for i, k in enumerate(idx) if t_cal[i] >= 0 and int(k) not in fill_set], int)
+    given = seq
+    if given is not None:  # an earlier order of these targets (re-timing after a cut)
+        ok_set = set(ok_t.tolist())
+        seq = [int(k) for k in given if int(k) in ok_set]
+        ordering = "rank+calibrators" if ranked else ("nnls+calibrators" if cs.ordering == "global"
+                                                       else "clustered")
+    elif ranked:
         seq = list(ok_t)
         ordering = "rank+calibrators"
     elif cs.ordering == "global":
@@ -214,6 +226,8 @@ def calibrator_timeline(units, idx, tel, model, antenna, start, budget, settings
         seq = _clustered_order(ok_t, t_cal, pos, sky, model, all_set, all_rel, durations, P0, cs,
                                max_seconds, budget)
         ordering = "clustered"
+    order_used = list(seq)
+    seq = list(seq) + ok_fill
 
     # --- the walk
     W = _Walk(sky, antenna, durations, all_rel, all_set, budget, settings, cs, time_scan, cur, n)
@@ -243,7 +257,23 @@ def calibrator_timeline(units, idx, tel, model, antenna, start, budget, settings
     tail_end = [flux_end] if flux_end is not None else []
 
     open_cal, last_stop, pending = None, None, 0
-    for k in seq:
+    queue, deferred = list(seq), []
+
+    def up_at(k):  # when the target and one of its calibrators are both up
+        i = pos[k]
+        cals = [c for c in [t_cal[i]] + list(t_alt[i]) if c >= 0]
+        return max(all_rel[k], min([all_rel[P0 + c] for c in cals], default=0.0))
+
+    while queue or deferred:
+        # a target that rises more than DEFER_S from now waits while there is other work
+        if deferred and (not queue or up_at(deferred[0]) <= W.t + DEFER_S):
+            k = deferred.pop(0)
+        else:
+            k = queue.pop(0)
+            if queue and up_at(k) > W.t + DEFER_S:
+                deferred.append(k)
+                deferred.sort(key=up_at)
+                continue
         i = pos[k]
         options = [t_cal[i]] + [a for a in t_alt[i] if a != t_cal[i]]
         reasons = []
@@ -263,7 +293,8 @@ def calibrator_timeline(units, idx, tel, model, antenna, start, budget, settings
                 if c < 0 or (open_cal == c and pending == 0):
                     continue  # the same as A
                 close = [P0 + open_cal] if (open_cal is not None and pending > 0) else []
-                rising = all_rel[k] > W.t + HOLD_SLEW_S  # not up yet: wait, then open just before it rises
+                # target or calibrator not up yet: wait, then open just before the target rises
+                rising = all_rel[k] > W.t + HOLD_SLEW_S or all_rel[P0 + c] > W.t
                 opener = [] if (close and open_cal == c and not rising) else [P0 + c]
                 pre = close + opener
                 hold = (len(pre) - 1, all_rel[k] - durations[P0 + c] - HOLD_SLEW_S) if rising else None
@@ -294,7 +325,7 @@ def calibrator_timeline(units, idx, tel, model, antenna, start, budget, settings
         s.setdefault("overhead", 0.0)
     if scans:
         scans[0]["overhead"] = setup
-    info = {"units": cal_pts, "set_s": c_set, "ordering": ordering, "settings": cs, "phase": phase,
+    info = {"units": cal_pts, "set_s": c_set, "seq": order_used, "ordering": ordering, "settings": cs, "phase": phase,
             "flux": fluxc, "notes": notes, "setup_s": setup, "n_targets": n,
             "target_cal": {int(k): (int(t_cal[i]), float(t_sep[i])) for i, k in enumerate(idx)},
             "P0": P0, "F0": F0, "freq_ghz": freq}
@@ -424,7 +455,7 @@ def _clustered_order(ok_t, t_cal, pos, sky, model, all_set, all_rel, dur, P0, cs
             tc = np.maximum(tc, model.pairwise(az, el))
         work = np.array([dur[groups[c]].sum() + dur[P0 + c] * (1 + np.ceil(dur[groups[c]].sum() / cs.cycle_s))
                          for c in cals])
-        dl = np.array([min(all_set[groups[c]].min(), all_set[P0 + c]) for c in cals])
+        dl = np.array([min(all_set[groups[c]].max(), all_set[P0 + c]) for c in cals])  # still useful until
         rel = np.array([max(all_rel[groups[c]].min(), all_rel[P0 + c], 0.0) for c in cals])
         corder, dropped = nnls_order(tc, lead_group, deadline=np.maximum(dl, work + rel), duration=work,
                                      time_cost=tc, release=rel, max_seconds=budget_share)

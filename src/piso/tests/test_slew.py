@@ -34,7 +34,7 @@ def test_trapezoid_matches_numerical_integration(d, v, a):
 
 def test_short_moves_are_acceleration_limited_atca_16_arcmin():
     """ATUG: "a 16' drive ... approximately 2.2 seconds" (800 deg/min^2)."""
-    atca = SlewModel.from_telescope("atca")
+    atca = SlewModel.from_telescope(get_telescope("atca"))
     d = 16 / 60
     t = axis_time(d, atca.az_rate, atca.az_accel)
     assert t == pytest.approx(2 * np.sqrt(d / atca.az_accel))
@@ -44,7 +44,7 @@ def test_short_moves_are_acceleration_limited_atca_16_arcmin():
 
 
 def test_long_moves_rate_limited_and_vla_figures():
-    vla = SlewModel.from_telescope("vla")
+    vla = SlewModel.from_telescope(get_telescope("vla"))
     v, a = vla.az_rate, vla.az_accel
     for d in (10.0, 60.0, 180.0):
         assert axis_time(d, v, a) == pytest.approx(d / v + v / a)
@@ -82,14 +82,14 @@ def test_axis_time_monotonic_subadditive_and_continuous(d1, d2, v, a):
 
 
 def test_zero_motion_costs_nothing_and_settle_otherwise():
-    vla = SlewModel.from_telescope("vla")
+    vla = SlewModel.from_telescope(get_telescope("vla"))
     assert vla.slew_time(100.0, 40.0, 100.0, 40.0)[0] == 0.0
     assert vla.slew_time(100.0, 40.0, 460.0 - 360.0, 40.0)[0] == 0.0
     assert vla.slew_time(100.0, 40.0, 100.0, 40.001)[0] > vla.settle
 
 
 def test_wrap_choice_examples():
-    vla = SlewModel.from_telescope("vla")
+    vla = SlewModel.from_telescope(get_telescope("vla"))
     # From the far clockwise wrap, az 10 is reached at 370, not at 10.
     t, az = vla.slew_time(400.0, 30.0, 10.0, 30.0)
     assert az == 370.0 and t == pytest.approx(6 + 30 / vla.az_rate + vla.az_rate / vla.az_accel)
@@ -103,7 +103,7 @@ def test_wrap_choice_examples():
 
 @pytest.mark.parametrize("name", ["vla", "meerkat", "atca", "ugmrt"])
 def test_wrap_never_leaves_range(name):
-    model = SlewModel.from_telescope(name)
+    model = SlewModel.from_telescope(get_telescope(name))
 
     @FAST
     @given(st.floats(0, 1, allow_nan=False), st.floats(-720, 720, allow_nan=False))
@@ -124,7 +124,7 @@ def test_wrap_never_leaves_range(name):
 
 
 def test_slew_time_vectorised_and_symmetric_without_wrap_pressure():
-    vla = SlewModel.from_telescope("vla")
+    vla = SlewModel.from_telescope(get_telescope("vla"))
     az_from = np.array([100.0, 150.0, 200.0])
     t, az = vla.slew_time(az_from, 30.0, np.array([120.0, 250.0, 190.0]), 50.0)
     assert t.shape == az.shape == (3,)
@@ -133,7 +133,7 @@ def test_slew_time_vectorised_and_symmetric_without_wrap_pressure():
 
 
 def test_pairwise_matrix():
-    mk = SlewModel.from_telescope("meerkat")
+    mk = SlewModel.from_telescope(get_telescope("meerkat"))
     rng = np.random.default_rng(3)
     az, el = rng.uniform(0, 360, 20), rng.uniform(20, 88, 20)
     m = mk.pairwise(az, el)
@@ -147,7 +147,7 @@ def test_pairwise_matrix():
 
 
 def test_path_follows_wrap():
-    vla = SlewModel.from_telescope("vla")
+    vla = SlewModel.from_telescope(get_telescope("vla"))
     # keep turning clockwise: 0, 120, 240, 360(=0), 120 ... must stop at 445
     az = np.arange(0, 1200, 100.0) % 360
     times, unwrapped = vla.path(az, np.full(az.size, 45.0), az_start=0.0)
