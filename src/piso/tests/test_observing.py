@@ -1,0 +1,284 @@
+"""The observing block as one timeline model (issue 10): whole pointings, the cut by value,
+one plan-file contract, the paper's start rule with calibrators, no import cycles."""
+
+import ast
+import json
+from pathlib import Path
+
+import astropy.units as u
+import numpy as np
+import pytest
+from astropy.table import Table
+from astropy.time import Time
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from piso.plan import GALAXY_FIELDS, Plan, Pointing
+from piso.schedule import ScheduleSettings, schedule_plan, split_exposure
+from piso.telescopes import get_telescope
+from piso.visibility import rise_set
+
+VLA = get_telescope("vla")
+START = Time("2026-12-14T11:00:00")
+RA0, DEC0 = 197.45, -23.38
+SRC = Path(__file__).resolve().parents[1]
+
+
+# --- no import cycles -------------------------------------------------------------------
+
+def _imports(root):
+    """Module -> piso modules it imports, module level *and* inside functions (ast walk)."""
+    mods = {}
+    for f in root.rglob("*.py"):
+        if "tests" in f.relative_to(root).parts:
+            continue
+        parts = list(f.relative_to(root.parent).with_suffix("").parts)
+        is_pkg = parts[-1] == "__init__"
+        mods[".".join(parts[:-1] if is_pkg else parts)] = (f, is_pkg)
+    graph = {}
+    for name, (f, is_pkg) in mods.items():
+        pkg = name if is_pkg else name.rsplit(".", 1)[0]
+        out = set()
+        for node in ast.walk(ast.parse(f.read_text())):
+            if isinstance(node, ast.Import):
+                out |= {a.name for a in node.names if a.name in mods}
+            elif isinstance(node, ast.ImportFrom):
+                if node.level:
+                    base = pkg.split(".")[:len(pkg.split(".")) - node.level + 1]
+                    mod = ".".join(base + ([node.module] if node.module else []))
+                else:
+                    mod = node.module or ""
+                for a in node.names:
+                    if f"{mod}.{a.name}" in mods:
+                        out.add(f"{mod}.{a.name}")
+                    elif mod in mods:
+                        out.add(mod)
+        graph[name] = out - {name}
+    return graph
+
+
+def _cycles(graph):
+    index, low, stack, on, found, counter = {}, {}, [], set(), [], [0]
+
+    def visit(v):  # Tarjan's strongly connected components
+        index[v] = low[v] = counter[0]
+        counter[0] += 1
+        stack.append(v)
+        on.add(v)
+        for w in graph[v]:
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                found.append(sorted(comp))
+
+    for v in graph:
+        if v not in index:
+            visit(v)
+    return found
+
+
+def test_no_import_cycles_even_inside_functions():
+    graph = _imports(SRC)
+    assert "piso.schedule" in graph and "piso.calibrators.schedule" in graph["piso.schedule"]
+    assert _cycles(graph) == []
+    # the checker finds a cycle when there is one
+    assert _cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": set()}) == [["a", "b", "c"]]
+
+
+# --- whole seconds ----------------------------------------------------------------------
+
+@given(st.integers(60, 200_000), st.integers(1, 40))
+@settings(max_examples=200, deadline=None)
+def test_split_exposure_whole_seconds(total, parts):
+    got = split_exposure(total, parts)
+    assert len(got) == parts and sum(got) == total
+    assert all(x == int(x) for x in got) and max(got) - min(got) <= 1
+
+
+# --- the cut by value -------------------------------------------------------------------
+
+def _pointing(name, ra, dec, exposure, probability):
+    gal = {k: np.array([]) for k in GALAXY_FIELDS}
+    gal["id"] = np.array([], dtype=str)
+    return Pointing(name, float(ra), float(dec), float(exposure), probability, probability, gal)
+
+
+def _overrunning_plan(seed=5, n=24):
+    """Pointings in a 2-degree field (slews nearly equal) with values per second far apart."""
+    rng = np.random.default_rng(seed)
+    exposure = rng.choice([300.0, 600.0, 900.0], n)
+    rate = 2.0 ** -rng.permutation(n)  # probability per second: all distinct, factor 2 apart
+    return Plan([_pointing(f"P{i:02d}", RA0 + rng.uniform(-1, 1), DEC0 + rng.uniform(-1, 1), exposure[i],
+                           float(rate[i] * exposure[i])) for i in range(n)],
+                {"method": "piso", "band": "S", "telescope": "vla"})
+
+
+def _tail_cut(plan, budget):
+    """Independent tail cut: the block timed without end, then whole pointings up to the budget."""
+    full = schedule_plan(plan, VLA, ScheduleSettings(start=START), budget_s=100 * budget)
+    stop = {s.pointing: (Time(s.stop_utc) - START).sec for s in full.scans}
+    return sum(p.probability for p in full.pointings if stop[p.name] <= budget + 1e-6)
+
+
+@pytest.mark.parametrize("calibrators", [False, True])
+def test_cut_drops_least_value_per_second(calibrators):
+    from piso.calibrators.select import CalibratorSettings
+
+    plan = _overrunning_plan()
+    budget = 0.45 * sum(p.exposure_s for p in plan.pointings)
+    cs = CalibratorSettings(config="D", cycle_s=1800.0) if calibrators else None
+    out = schedule_plan(plan, VLA, ScheduleSettings(start=START, calibrators=cs), budget_s=budget)
+    s = out.summary
+    kept = {p.name for p in out.pointings}
+    cut = [d["name"] for d in s["left_out_pointings"] if d["reason"] == "budget spent"]
+    assert cut and kept and len(kept) + len(cut) == len(plan.pointings)
+    rate = {p.name: p.probability / p.exposure_s for p in plan.pointings}
+    # every pointing cut is worth less per second than every pointing kept, but for fillers:
+    # a cut pointing may come back where it fits, so compare the best cut with the kept ones
+    # it would have had to displace (those worth less than it must be fillers after it)
+    worst_kept = min(rate[k] for k in kept)
+    best_cut = max(rate[c] for c in cut)
+    displaced = [k for k in kept if rate[k] < best_cut]
+    assert best_cut < worst_kept or all(
+        plan.pointings[[p.name for p in plan.pointings].index(k)].exposure_s
+        <= min(plan.pointings[[p.name for p in plan.pointings].index(c)].exposure_s for c in cut
+               if rate[c] > rate[k]) for k in displaced)
+    # the block fits, every pointing is whole
+    assert (Time(s["end_utc"]) - START).sec <= budget + 1e-6
+    _check_whole(out)
+    if not calibrators:
+        assert out.probability >= _tail_cut(plan, budget) - 1e-12
+
+
+def _check_whole(plan):
+    """Every pointing's target scans add up to its exposure (whole seconds), parts 1..n."""
+    by = {}
+    for s in plan.scans:
+        assert s.kind in ("target", "phase", "flux", "bandpass")
+        assert s.exposure_s == int(s.exposure_s) and s.exposure_s > 0
+        if s.kind == "target":
+            by.setdefault(s.pointing, []).append(s)
+    assert set(by) == {p.name for p in plan.pointings}
+    for p in plan.pointings:
+        parts = by[p.name]
+        assert sum(s.exposure_s for s in parts) == pytest.approx(p.exposure_s)
+        assert [s.part for s in parts] == list(range(1, len(parts) + 1))
+        assert all(s.n_parts == len(parts) for s in parts)
+        # every claimed galaxy is reached by the pointing's total exposure
+        assert np.all(np.asarray(p.galaxies["time_needed_s"], float) <= p.exposure_s + 1e-6)
+
+
+# --- real maps: whole pointings, budget, summary = tables, the start rule ----------------
+
+CASES = [  # (map, telescope, band, calibrators): a fast representative subset
+    ("S230518hbayestar.multiorder.fits", "vla", "S", True),
+    ("S200105ae.fits.gz", "vla", "S", False),
+    ("S200105ae.fits.gz", "meerkat", "L", True),
+]
+
+
+@pytest.fixture(scope="module")
+def real_plans(skymaps):
+    from piso.calibrators.select import CalibratorSettings
+    from piso.catalogs.synthetic import uniform_in_volume
+    from piso.localization import Localization
+    from piso.pipeline import PlanRequest, observe, prepare
+
+    out = {}
+    for name, tel, band, cal in CASES:
+        path = skymaps / name
+        if not path.exists():
+            continue
+        cat = uniform_in_volume(Localization.read(path), 20_000, seed=1)
+        inputs = prepare(PlanRequest(skymap=str(path), catalog=cat, telescope=tel, band=band))
+        sset = ScheduleSettings(start=Time("2026-12-15T00:00:00"),
+                                calibrators=CalibratorSettings(band=band) if cal else None, max_seconds=0.3)
+        out[name, tel, band, cal] = observe(inputs, "piso", sset, iterations=2)
+    if not out:
+        pytest.skip("no shared sky maps")
+    return out
+
+
+def _recount(doc_pointings, doc_scans):
+    return {"n_pointings": len(doc_pointings), "n_scans": len(doc_scans),
+            "n_calibrator_scans": sum(1 for s in doc_scans if s["kind"] != "target"),
+            "n_galaxies": sum(len(p["galaxies"]) for p in doc_pointings),
+            "probability": sum(g["probability"] for p in doc_pointings for g in p["galaxies"])}
+
+
+def test_real_blocks_whole_within_budget_and_summary_equals_tables(real_plans, tmp_path):
+    for key, plan in real_plans.items():
+        s = plan.summary
+        assert plan.pointings, key
+        _check_whole(plan)
+        assert (Time(s["end_utc"]) - Time(s["start_utc"])).sec <= s["time_budget_s"] + 1e-6
+        assert s["total_exposure_s"] + s["total_slew_s"] + s["idle_s"] + s["total_calibrator_s"] \
+            + s["setup_s"] <= s["time_budget_s"] + 1e-6
+        # the summary recomputed from the files' tables, JSON and ECSV alike
+        plan.write(tmp_path / "p.json", force=True)
+        plan.write(tmp_path / "p.ecsv", force=True)
+        doc = json.loads((tmp_path / "p.json").read_text())
+        for k, v in _recount(doc["pointings"], doc["scans"]).items():
+            assert s[k] == pytest.approx(v, rel=1e-12, abs=1e-15), (key, k)
+        t = Table.read(tmp_path / "p.ecsv", format="ascii.ecsv")
+        assert t["exposure_s"].unit == u.s and t["az_start_deg"].unit == u.deg
+        assert s["n_scans"] == len(t) and s["n_calibrator_scans"] == int(np.sum(t["kind"] != "target"))
+        assert s["n_pointings"] == len(t.meta["pointings"]["name"])
+        assert s["probability"] == pytest.approx(float(np.sum(t.meta["galaxies"]["probability"])), rel=1e-12)
+        back = Plan.read(tmp_path / "p.ecsv")
+        assert [p.name for p in back.pointings] == [p.name for p in plan.pointings]
+        assert [(x.name, x.kind, x.start_utc) for x in back.scans] == [
+            (x.name, x.kind, x.start_utc[:23]) for x in plan.scans]
+
+
+def test_first_target_is_earliest_setting_with_calibrators(real_plans):
+    """The paper's start rule, calibrators on: the first target scan is the earliest-setting of
+    the kept pointings that are up at the block start."""
+    checked = 0
+    for key, plan in real_plans.items():
+        if not key[3]:
+            continue
+        tel = get_telescope(key[1])
+        start = Time(plan.summary["start_utc"])
+        ra = [p.ra_deg for p in plan.pointings]
+        dec = [p.dec_deg for p in plan.pointings]
+        vis = rise_set(tel, ra, dec, start)
+        up = np.asarray(vis.up_at_start, bool)
+        if not up.any():
+            continue
+        set_jd = np.where(vis.always_up, np.inf, np.ma.filled(vis.set.jd, np.inf))
+        first = next(s.pointing for s in plan.scans if s.kind == "target")
+        earliest = plan.pointings[int(np.flatnonzero(up)[np.argmin(set_jd[up])])].name
+        assert first == earliest, key
+        checked += 1
+    assert checked
+
+
+def test_old_json_plans_still_read(tmp_path):
+    """Version 1 JSON (one row per scan under "pointings", split parts sharing a name)."""
+    gal = {"id": "g1", "ra_deg": 1.0, "dec_deg": 2.0, "distance_mpc": 40.0, "offset_arcmin": 1.0,
+           "beam_response": 0.9, "probability": 0.3, "time_needed_s": 500.0}
+    rows = [{"name": "J0001+0001", "ra_deg": 0.3, "dec_deg": 1.0, "exposure_s": 90.0, "probability": 0.0,
+             "beam_probability": 0.0, "kind": "phase", "start_utc": "2026-01-01T00:00:00.000",
+             "stop_utc": "2026-01-01T00:01:30.000", "galaxies": []}]
+    for i in range(2):
+        rows.append({"name": "P001", "ra_deg": 1.0, "dec_deg": 2.0, "exposure_s": 300.0, "probability": 0.15,
+                     "beam_probability": 0.1, "kind": None, "start_utc": f"2026-01-01T00:0{2 + 6 * i}:00.000",
+                     "stop_utc": f"2026-01-01T00:0{7 + 6 * i}:00.000", "galaxies": [gal] if i == 0 else []})
+    path = tmp_path / "old.json"
+    path.write_text(json.dumps({"summary": {"method": "piso"}, "pointings": rows}))
+    plan = Plan.read(path)
+    assert [p.name for p in plan.pointings] == ["P001"]
+    assert plan.pointings[0].exposure_s == 600.0 and plan.probability == pytest.approx(0.3)
+    assert [s.kind for s in plan.scans] == ["phase", "target", "target"]
