@@ -20,7 +20,8 @@ from .placement import BeamSearch
 from .plan import Plan, Pointing
 from .planner import METHODS, Problem, plan_piso, plan_ranked
 
-__all__ = ["PlanRequest", "Inputs", "prepare", "run", "observe", "resolve_start", "make_plans",
+__all__ = ["PlanRequest", "Inputs", "prepare", "run", "observe", "resolve_start", "observable_probability",
+           "make_plans",
            "example_paths", "footprint_probability"]
 
 
@@ -290,34 +291,81 @@ def run(inputs: Inputs, method="piso", *, problem=None, budget_s=None) -> Plan:
     return Plan(pointings=pointings, summary=summary)
 
 
+AUTO_SHARE = 0.95
+"""``--start auto`` takes the earliest start within this share of the best."""
+AUTO_STEP_S = 900.0
+"""Step of the ``--start auto`` search over the next 24 h."""
+
+
+def observable_probability(inputs, offsets_s, now):
+    """Probability of the region observable in a block starting ``offsets_s`` after ``now``.
+
+    A galaxy counts when it is above the elevation limit (and inside the declination
+    limits) for at least its own on-axis time (at least the shortest scan) within the
+    block: its first window in the block, from the hour angle at ``now`` advanced at the
+    sidereal rate. The Sun is not considered here (:func:`observe` removes what is too
+    close to it). Vectorised over galaxies and starts.
+    """
+    from .visibility import SIDEREAL_DAY, SIDEREAL_RATE, _cos_h0, _horizon, hour_angle
+
+    tel, pr, cat = inputs.telescope, inputs.problem, inputs.catalog
+    ra, dec = cat.ra_deg[pr.index], cat.dec_deg[pr.index]
+    block = float(u.Quantity(inputs.request.time_budget).to_value(u.s))
+    need = np.maximum(inputs.exposure.on_axis_time_s(pr.distance_mpc), inputs.exposure.minimum_s)
+    ha0, dec_app = hour_angle(tel, ra, dec, now)
+    c = _cos_h0(tel.location.lat.deg, dec_app, _horizon(tel, None))
+    h0 = np.degrees(np.arccos(np.clip(c, -1.0, 1.0)))
+    inside = np.ones(ra.size, bool)
+    for lim, op in ((getattr(tel, "dec_min", None), np.greater_equal), (getattr(tel, "dec_max", None), np.less_equal)):
+        if lim is not None:
+            inside &= op(dec, u.Quantity(lim, u.deg).to_value(u.deg))
+    length = np.where(c <= -1, np.inf, np.where(c >= 1, 0.0, 2 * h0 / SIDEREAL_RATE))
+    rise = ((-h0 - ha0) % 360.0) / SIDEREAL_RATE  # next rise after now
+    offsets = np.atleast_1d(np.asarray(offsets_s, float))
+    out = np.empty(offsets.size)
+    prob = np.where(inside, pr.prob, 0.0)
+    for i in range(0, offsets.size, 16):
+        a = offsets[i:i + 16, None]
+        best = np.zeros((a.shape[0], ra.size))
+        for k in (-1, 0, 1):
+            r = rise + k * SIDEREAL_DAY
+            best = np.maximum(best, np.minimum(a + block, r + length) - np.maximum(a, r))
+        best = np.where(np.isinf(length), block, best)
+        out[i:i + 16] = (best >= need) @ prob
+    return out
+
+
 def resolve_start(text, inputs):
     """The block's start time from ``now``, ``auto`` or an ISO/astropy time string.
 
-    ``auto`` is now if at least half of the region's galaxy probability is up
-    now, else the next time it is (:func:`piso.visibility.next_time_up`).
+    ``auto``: the earliest start in the next 24 h (steps of 15 min) from which the
+    probability observable in the block (:func:`observable_probability`) is at least
+    ``AUTO_SHARE`` (95 %) of the most any start gives (an afterglow fades: a start a day
+    later for 2 % more is not worth it); a warning if nothing can be observed in the next day.
     """
-    from astropy.time import Time
-
-    from .visibility import next_time_up
+    from astropy.time import Time, TimeDelta
 
     if text is None or str(text).lower() in ("now", "auto"):
         now = Time.now()
         if text is None or str(text).lower() == "now":
             return now, "now"
-        pr = inputs.problem
-        cat = inputs.catalog
-        ra, dec = cat.ra_deg[pr.index], cat.dec_deg[pr.index]
-        try:
-            start = next_time_up(inputs.telescope, ra, dec, pr.prob, now, min_fraction=0.5)
-        except PisoError as exc:
+        offsets = np.arange(0.0, 86400.0, AUTO_STEP_S)
+        p = observable_probability(inputs, offsets, now)
+        best = int(np.flatnonzero(p >= AUTO_SHARE * p.max())[0])  # the earliest start near the best
+        if p.max() <= 0:
             import warnings
 
             from .errors import PisoWarning
 
-            warnings.warn(f"{exc}; the block starts now", PisoWarning, stacklevel=2)
-            return now, "now (the region is never up)"
-        return (now, "now (the region is up)") if start - now < 1 * u.min else (
-            start, "the next time half of the region's probability is up")
+            warnings.warn("no galaxy of the region can be observed in the next 24 h; the block starts now",
+                          PisoWarning, stacklevel=2)
+            return now, "now (nothing of the region is observable in the next 24 h)"
+        if best == 0:
+            return now, (f"now: {p[0]:.4f} of the probability is observable in the block "
+                         f"(at most {p.max():.4f} from any start in the next 24 h)")
+        start = now + TimeDelta(offsets[best], format="sec")
+        return start, (f"auto: {p[best]:.4f} of the probability is observable from then, "
+                       f"{p[0]:.4f} from now")
     try:
         return Time(str(text), scale="utc"), "given"
     except ValueError:

@@ -79,8 +79,9 @@ def add_parser(sub):
                    help="largest shift of a beam centre from its seed galaxy (default: the cut radius)")
     b = p.add_argument_group("observing block")
     b.add_argument("--start", default="auto",
-                   help="block start: an ISO time in UTC (2026-12-14T03:00), 'now', or 'auto' = now if "
-                        "half of the region's probability is up, else the next time it is")
+                   help="block start: an ISO time in UTC (2026-12-14T03:00), 'now', or 'auto' = the earliest "
+                        "start in the next 24 h from which at least 95%% of the most probability observable "
+                        "in the block (from any start) can be observed")
     b.add_argument("--no-schedule", action="store_true",
                    help="only choose the pointings (no order, visibility or slews)")
     b.add_argument("--slew-in-budget", action=argparse.BooleanOptionalAction, default=True,

@@ -282,3 +282,37 @@ def test_old_json_plans_still_read(tmp_path):
     assert [p.name for p in plan.pointings] == ["P001"]
     assert plan.pointings[0].exposure_s == 600.0 and plan.probability == pytest.approx(0.3)
     assert [s.kind for s in plan.scans] == ["phase", "target", "target"]
+
+
+def test_auto_start_maximises_observable_probability(skymaps):
+    """``observable_probability`` equals the astropy-based ``observable_mask`` count, and
+    ``--start auto`` takes the earliest start within 95 % of the best of the next day."""
+    from astropy.time import TimeDelta
+
+    from piso.catalogs.synthetic import uniform_in_volume
+    from piso.localization import Localization
+    from piso.pipeline import AUTO_SHARE, PlanRequest, observable_probability, prepare, resolve_start
+    from piso.visibility import observable_window
+
+    path = skymaps / "S230518hbayestar.multiorder.fits"
+    if not path.exists():
+        pytest.skip("map missing")
+    cat = uniform_in_volume(Localization.read(path), 5000, seed=2)
+    inputs = prepare(PlanRequest(skymap=str(path), catalog=cat, time_budget=4 * u.h))
+    pr = inputs.problem
+    ra, dec = inputs.catalog.ra_deg[pr.index], inputs.catalog.dec_deg[pr.index]
+    need = np.maximum(inputs.exposure.on_axis_time_s(pr.distance_mpc), inputs.exposure.minimum_s)
+    now = Time("2026-12-15T00:00:00")
+    offsets = np.arange(0.0, 86400.0, 3 * 3600.0)
+    fast = observable_probability(inputs, offsets, now)
+    for off, p in zip(offsets, fast):
+        t0 = now + TimeDelta(off, format="sec")
+        win = observable_window(inputs.telescope, ra, dec, t0, t0 + TimeDelta(4 * 3600, format="sec"))
+        mask = win.observable & (win.duration.to_value(u.s) >= need)
+        # the fast count ignores the Sun only
+        assert p == pytest.approx(pr.prob[mask].sum(), abs=0.01 * pr.prob.sum())
+    start, how = resolve_start("auto", inputs)
+    off = (start - Time.now()).sec
+    grid = observable_probability(inputs, np.arange(0.0, 86400.0, 900.0), Time.now())
+    got = observable_probability(inputs, [max(off, 0.0)], Time.now())[0]
+    assert got >= AUTO_SHARE * grid.max() - 1e-9 and "auto" in how or "now" in how
