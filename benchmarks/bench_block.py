@@ -41,10 +41,12 @@ def one(path, telescope, band, calibrators, start, hours=7.5, n=20000):
     plan = observe(inputs, "piso", settings)
     wall = time.perf_counter() - t0
     s = plan.summary
-    kinds = [p.extra.get("kind") or "target" for p in plan.pointings]
-    names = {p.name for p, k in zip(plan.pointings, kinds) if k == "target"}
-    exp_t = sum(p.exposure_s for p, k in zip(plan.pointings, kinds) if k == "target")
-    exp_c = sum(p.exposure_s for p, k in zip(plan.pointings, kinds) if k != "target")
+    rows = getattr(plan, "scans", None) or plan.pointings  # scans (piso-plan/2) or rows per scan (v1)
+    kinds = [getattr(p, "kind", None) or p.extra.get("kind") or "target" for p in rows]
+    names = {p.name for p, k in zip(rows, kinds) if k == "target"}
+    exp_t = sum(p.exposure_s for p, k in zip(rows, kinds) if k == "target")
+    exp_c = sum(p.exposure_s for p, k in zip(rows, kinds) if k != "target")
+    plan.pointings = rows
     return {"map": Path(path).name.split(".")[0], "tel": f"{telescope} {band}", "cal": calibrators,
             "pointings": len(names), "scans": len(plan.pointings), "P": round(s["probability"], 5),
             "targets_h": round(exp_t / 3600, 3), "cal_h": round(exp_c / 3600, 3),
