@@ -297,7 +297,7 @@ AUTO_STEP_S = 900.0
 """Step of the ``--start auto`` search over the next 24 h."""
 
 
-def observable_probability(inputs, offsets_s, now):
+def observable_probability(inputs, offsets_s, now, *, per_galaxy=False):
     """Probability of the region observable in a block starting ``offsets_s`` after ``now``.
 
     A galaxy counts when it is above the elevation limit (and inside the declination
@@ -322,6 +322,13 @@ def observable_probability(inputs, offsets_s, now):
     length = np.where(c <= -1, np.inf, np.where(c >= 1, 0.0, 2 * h0 / SIDEREAL_RATE))
     rise = ((-h0 - ha0) % 360.0) / SIDEREAL_RATE  # next rise after now
     offsets = np.atleast_1d(np.asarray(offsets_s, float))
+    if per_galaxy:  # the longest stretch each galaxy is up in the block starting at offsets[0]
+        a = offsets[0]
+        best = np.zeros(ra.size)
+        for k in (-1, 0, 1):
+            r = rise + k * SIDEREAL_DAY
+            best = np.maximum(best, np.minimum(a + block, r + length) - np.maximum(a, r))
+        return np.where(np.isinf(length), block, np.where(inside, best, 0.0)), need
     out = np.empty(offsets.size)
     prob = np.where(inside, pr.prob, 0.0)
     for i in range(0, offsets.size, 16):
@@ -394,6 +401,9 @@ def observe(inputs: Inputs, method, settings, *, iterations=4) -> Plan:
     ra, dec = cat.ra_deg[pr.index], cat.dec_deg[pr.index]
     ok = observable_mask(inputs.telescope, ra, dec, settings.start, settings.start + TimeDelta(block, format="sec"),
                          min_duration=inputs.exposure.minimum_s)
+    # a galaxy up for less than its own on-axis time in the block cannot be reached there
+    window, need = observable_probability(inputs, [0.0], settings.start, per_galaxy=True)
+    ok &= window >= need
     sub = Problem(index=pr.index[ok], vec=pr.vec[ok], prob=pr.prob[ok], distance_mpc=pr.distance_mpc[ok])
     unobservable = {"n_galaxies": int(np.count_nonzero(~ok)), "probability": float(pr.prob[~ok].sum())}
     best, budget, rounds = None, block, []
