@@ -316,3 +316,23 @@ def test_auto_start_maximises_observable_probability(skymaps):
     grid = observable_probability(inputs, np.arange(0.0, 86400.0, 900.0), Time.now())
     got = observable_probability(inputs, [max(off, 0.0)], Time.now())[0]
     assert got >= AUTO_SHARE * grid.max() - 1e-9 and "auto" in how or "now" in how
+
+
+def test_covered_probability_grows_with_the_budget(skymaps):
+    """--time 2h, 4h, 7.5h, 12h on a shared map (same start, no calibrators): never less."""
+    from piso.catalogs.synthetic import uniform_in_volume
+    from piso.localization import Localization
+    from piso.pipeline import PlanRequest, observe, prepare
+
+    path = skymaps / "S230518hbayestar.multiorder.fits"
+    if not path.exists():
+        pytest.skip("map missing")
+    cat = uniform_in_volume(Localization.read(path), 5000, seed=1)
+    got = []
+    for hours in (2, 4, 7.5, 12):
+        inputs = prepare(PlanRequest(skymap=str(path), catalog=cat, time_budget=hours * u.h))
+        plan = observe(inputs, "piso", ScheduleSettings(start=Time("2026-12-15T00:00:00"), max_seconds=0.2),
+                       iterations=1)
+        _check_whole(plan)
+        got.append(plan.probability)
+    assert all(b >= a - 1e-12 for a, b in zip(got, got[1:])), got
