@@ -404,7 +404,8 @@ def observe(inputs: Inputs, method, settings, *, iterations=4) -> Plan:
     # a galaxy up for less than its own on-axis time in the block cannot be reached there
     window, need = observable_probability(inputs, [0.0], settings.start, per_galaxy=True)
     ok &= window >= need
-    sub = Problem(index=pr.index[ok], vec=pr.vec[ok], prob=pr.prob[ok], distance_mpc=pr.distance_mpc[ok])
+    sub = Problem(index=pr.index[ok], vec=pr.vec[ok], prob=pr.prob[ok], distance_mpc=pr.distance_mpc[ok],
+                  window_s=window[ok])
     unobservable = {"n_galaxies": int(np.count_nonzero(~ok)), "probability": float(pr.prob[~ok].sum())}
     best, budget, rounds = None, block, []
     for _ in range(max(1, iterations)):

@@ -46,6 +46,9 @@ class Problem:
     """Galaxy-weighted probability (normalised over the whole catalog)."""
     distance_mpc: np.ndarray
     """Luminosity distance."""
+    window_s: np.ndarray | None = None
+    """Longest time each galaxy is observable in the block (None: no limit). A beam is never
+    longer than the window of a galaxy it claims (it could not be completed before it sets)."""
 
     @classmethod
     def from_arrays(cls, ra_deg, dec_deg, prob, distance_mpc, index=None):
@@ -89,6 +92,24 @@ def _seeds(problem, search):
 
 def _tau(problem, search):
     return search.exposure.on_axis_time_s(problem.distance_mpc)
+
+
+def _fit_window(search, problem, centre, nb, vec, prob, tau, alive, cap, tries=4):
+    """``search.members`` with the cap lowered until the beam fits the windows of its galaxies."""
+    placed = search.members(centre, nb, vec, prob, tau, alive, cap)
+    if problem.window_s is None:
+        return placed
+    for _ in range(tries):
+        if placed.members.size == 0:
+            return placed
+        win = float(np.min(problem.window_s[placed.members]))
+        if placed.exposure_s <= win + 1e-9:
+            return placed
+        if win < search.tmin:
+            return None
+        cap = min(cap, win)
+        placed = search.members(centre, nb, vec, prob, tau, alive, cap)
+    return None
 
 
 def plan_piso(problem, search: BeamSearch, budget_s):
@@ -182,8 +203,8 @@ def plan_piso(problem, search: BeamSearch, budget_s):
             search_full(todo)
             continue
         heapq.heappop(heap)
-        placed = search.members(centre[k].copy(), neighbours(k), vec, prob, tau, alive, cap())
-        if placed.members.size == 0:  # nothing left to claim here (rounding at the cut edge)
+        placed = _fit_window(search, problem, centre[k].copy(), neighbours(k), vec, prob, tau, alive, cap())
+        if placed is None or placed.members.size == 0:  # nothing left to claim here (or in its window)
             version[k] += 1
             continue
         if placed.exposure_s > remaining + 1e-9:
@@ -242,8 +263,8 @@ def plan_ranked(problem, search: BeamSearch, budget_s, *, exposure="slowest"):
         if exposure == "central":
             cap = own
         nb = np.asarray(tree.query_ball_point(vec[g], radius), dtype=np.intp)
-        placed = search.members(vec[g], nb, vec, prob, tau, alive, cap)
-        if g not in placed.members:
+        placed = _fit_window(search, problem, vec[g], nb, vec, prob, tau, alive, cap)
+        if placed is None or g not in placed.members:
             continue
         placed.seed = int(problem.index[g])
         chosen.append(placed)
