@@ -297,14 +297,15 @@ AUTO_STEP_S = 900.0
 """Step of the ``--start auto`` search over the next 24 h."""
 
 
-def observable_probability(inputs, offsets_s, now, *, per_galaxy=False):
+def observable_probability(inputs, offsets_s, now, *, per_galaxy=False, weighted=False):
     """Probability of the region observable in a block starting ``offsets_s`` after ``now``.
 
     A galaxy counts when it is above the elevation limit (and inside the declination
     limits) for at least its own on-axis time (at least the shortest scan) within the
     block: its first window in the block, from the hour angle at ``now`` advanced at the
     sidereal rate. The Sun is not considered here (:func:`observe` removes what is too
-    close to it). Vectorised over galaxies and starts.
+    close to it). Vectorised over galaxies and starts. ``weighted``: each galaxy counts with
+    the share of the block it is up (probability x time, what a block can spend on it).
     """
     from .visibility import SIDEREAL_DAY, SIDEREAL_RATE, _cos_h0, _horizon, hour_angle
 
@@ -338,7 +339,8 @@ def observable_probability(inputs, offsets_s, now, *, per_galaxy=False):
             r = rise + k * SIDEREAL_DAY
             best = np.maximum(best, np.minimum(a + block, r + length) - np.maximum(a, r))
         best = np.where(np.isinf(length), block, best)
-        out[i:i + 16] = (best >= need) @ prob
+        ok = best >= need
+        out[i:i + 16] = (ok * np.minimum(best, block) / block if weighted else ok) @ prob
     return out
 
 
@@ -346,8 +348,9 @@ def resolve_start(text, inputs):
     """The block's start time from ``now``, ``auto`` or an ISO/astropy time string.
 
     ``auto``: the earliest start in the next 24 h (steps of 15 min) from which the
-    probability observable in the block (:func:`observable_probability`) is at least
-    ``AUTO_SHARE`` (95 %) of the most any start gives (an afterglow fades: a start a day
+    probability observable in the block, each galaxy weighted by the share of the block it
+    is up (:func:`observable_probability` with ``weighted``), is at least ``AUTO_SHARE``
+    (95 %) of the most any start gives (an afterglow fades: a start a day
     later for 2 % more is not worth it); a warning if nothing can be observed in the next day.
     """
     from astropy.time import Time, TimeDelta
@@ -357,7 +360,7 @@ def resolve_start(text, inputs):
         if text is None or str(text).lower() == "now":
             return now, "now"
         offsets = np.arange(0.0, 86400.0, AUTO_STEP_S)
-        p = observable_probability(inputs, offsets, now)
+        p = observable_probability(inputs, offsets, now, weighted=True)
         best = int(np.flatnonzero(p >= AUTO_SHARE * p.max())[0])  # the earliest start near the best
         if p.max() <= 0:
             import warnings
@@ -368,10 +371,10 @@ def resolve_start(text, inputs):
                           PisoWarning, stacklevel=2)
             return now, "now (nothing of the region is observable in the next 24 h)"
         if best == 0:
-            return now, (f"now: {p[0]:.4f} of the probability is observable in the block "
+            return now, (f"now: probability x share of the block up {p[0]:.4f} "
                          f"(at most {p.max():.4f} from any start in the next 24 h)")
         start = now + TimeDelta(offsets[best], format="sec")
-        return start, (f"auto: {p[best]:.4f} of the probability is observable from then, "
+        return start, (f"auto: probability x share of the block up {p[best]:.4f} from then, "
                        f"{p[0]:.4f} from now")
     try:
         return Time(str(text), scale="utc"), "given"

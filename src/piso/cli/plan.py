@@ -80,8 +80,8 @@ def add_parser(sub):
     b = p.add_argument_group("observing block")
     b.add_argument("--start", default="auto",
                    help="block start: an ISO time in UTC (2026-12-14T03:00), 'now', or 'auto' = the earliest "
-                        "start in the next 24 h from which at least 95%% of the most probability observable "
-                        "in the block (from any start) can be observed")
+                        "start in the next 24 h reaching 95%% of the best probability observable (weighted by "
+                        "the share of the block each galaxy is up)")
     b.add_argument("--no-schedule", action="store_true",
                    help="only choose the pointings (no order, visibility or slews)")
     b.add_argument("--slew-in-budget", action=argparse.BooleanOptionalAction, default=True,

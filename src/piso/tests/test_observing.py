@@ -313,8 +313,8 @@ def test_auto_start_maximises_observable_probability(skymaps):
         assert p == pytest.approx(pr.prob[mask].sum(), abs=0.01 * pr.prob.sum())
     start, how = resolve_start("auto", inputs)
     off = (start - Time.now()).sec
-    grid = observable_probability(inputs, np.arange(0.0, 86400.0, 900.0), Time.now())
-    got = observable_probability(inputs, [max(off, 0.0)], Time.now())[0]
+    grid = observable_probability(inputs, np.arange(0.0, 86400.0, 900.0), Time.now(), weighted=True)
+    got = observable_probability(inputs, [max(off, 0.0)], Time.now(), weighted=True)[0]
     assert got >= AUTO_SHARE * grid.max() - 1e-9 and "auto" in how or "now" in how
 
 
