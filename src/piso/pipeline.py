@@ -367,9 +367,10 @@ def resolve_start(text, inputs):
 
             from .errors import PisoWarning
 
-            warnings.warn("no galaxy of the region can be observed in the next 24 h; the block starts now",
+            warnings.warn("the region is never observable in the next 24 h (no galaxy is up for its time); "
+                          "the block starts now",
                           PisoWarning, stacklevel=2)
-            return now, "now (nothing of the region is observable in the next 24 h)"
+            return now, "now (the region is never observable in the next 24 h)"
         if best == 0:
             return now, (f"now: probability x share of the block up {p[0]:.4f} "
                          f"(at most {p.max():.4f} from any start in the next 24 h)")

@@ -28,8 +28,14 @@ With :attr:`piso.schedule.ScheduleSettings.calibrators` set, a block is::
 * **Budget**: calibrator scans and the setup always count; their slews count when
   ``slew_in_budget``.
 * **Long targets** (``split_long``): a target longer than 75 % of the cycle is split
-  into equal parts (same name and position, extra ``part``/``n_parts``; probability
-  shared equally; galaxies on part 1), each in its own sub-block.
+  into parts of whole seconds (:func:`split_limit_s`, :func:`piso.schedule.split_exposure`),
+  each in its own sub-block; the parts are kept or dropped together, the probability and
+  galaxies are carried by the last part.
+* **Rising targets**: a target that rises (or whose calibrators rise) more than
+  ``DEFER_S`` later is taken after the targets up before it; when it is next, the antenna
+  waits and the opening calibrator scan is held until just before the target rises.
+* **First group**: the group holding the earliest-setting target of those that can start
+  first goes first, and each group starts with its earliest-setting target.
 """
 
 from __future__ import annotations
