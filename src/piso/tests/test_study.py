@@ -124,7 +124,7 @@ def test_event_row_matches_plans(simulated):
     cat, _host = event_catalog(parse_catalog_spec(settings.catalog), loc, ev.truth, ev.key)
     inputs = prepare(settings.request(ev.skymap, cat))
     for m in ("piso", "ranked"):
-        plan = run(inputs, m)
+        plan = run(inputs, "ranked-slowest" if m == "ranked" else m)  # the campaign's "ranked"
         assert row[f"{m}_n_pointings"] == len(plan.pointings)
         assert row[f"{m}_n_galaxies"] == plan.n_galaxies
         assert row[f"{m}_probability"] == pytest.approx(plan.probability)
