@@ -8,6 +8,7 @@ import astropy.units as u
 from ..errors import PisoError
 from ..fileio import write_files
 from ._options import Formatter, quantity
+from ._request import request_from_args  # noqa: F401 (re-exported: piso.cli.plan.request_from_args)
 
 DESCRIPTION = """\
 Plan a galaxy-targeted radio search for the counterpart of a gravitational-wave event
@@ -107,36 +108,6 @@ def add_parser(sub):
     add_search_options(p)
     p.set_defaults(run=run)
     return p
-
-
-def request_from_args(args):
-    from ..pipeline import PlanRequest, example_paths
-
-    skymap, catalog = args.skymap, args.catalog
-    if args.example:
-        ex_map, ex_cat = example_paths()
-        skymap = skymap or ex_map
-        catalog = catalog or ex_cat
-    if not skymap:
-        raise PisoError("give a SKYMAP (or --example)")
-    if not catalog:
-        raise PisoError("give a galaxy --catalog (e.g. GLADE+; see the README for where to get it)")
-    from ..alerts.fetch import resolve_skymap
-
-    skymap = resolve_skymap(skymap)  # an http(s) URL or GraceDB superevent id: a cached local file
-    columns = None
-    if args.columns:
-        from ..catalogs import parse_column_map
-
-        columns = parse_column_map(args.columns)
-    return PlanRequest(
-        skymap=skymap, catalog=catalog, columns=columns, telescope=args.telescope, band=args.band,
-        frequency=args.frequency, beam=args.beam, cutoff=args.cutoff, time_budget=args.time,
-        reference_time=args.ref_time, reference_distance=args.ref_distance,
-        luminosity=args.luminosity, snr=args.snr, cap=args.cap, min_exposure=args.min_exposure,
-        weight=args.weight, missing=args.missing_weight, level=args.level,
-        distance_range=tuple(args.distance_range) if args.distance_range else None,
-        objective=args.objective, claim=args.claim, shift_radius=args.shift_radius)
 
 
 def _outputs(path, methods):

@@ -104,7 +104,7 @@ def run_search(args):
     from ..pipeline import resolve_start
     from ..schedule import ScheduleSettings
     from ..search import merger_time, network_requests, parse_epochs, parse_telescope, plan_search, prepare_network
-    from .plan import request_from_args
+    from ._request import request_from_args
 
     if args.method == "both":
         raise PisoError("a search plans one method: give --method piso or --method ranked")
