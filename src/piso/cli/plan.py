@@ -8,6 +8,7 @@ import astropy.units as u
 from ..errors import PisoError
 from ..fileio import check_targets, write_files
 from ._options import Formatter, quantity
+from ._request import request_from_args  # noqa: F401 (re-exported: piso.cli.plan.request_from_args)
 
 DESCRIPTION = """\
 Plan a galaxy-targeted radio search for the counterpart of a gravitational-wave event
@@ -74,8 +75,10 @@ def add_parser(sub):
     e.add_argument("--min-exposure", type=quantity(u.s, "--min-exposure"), default="60s",
                    help="shortest scan")
     s = p.add_argument_group("method")
-    s.add_argument("--method", default="piso", choices=["piso", "ranked", "both"],
-                   help="PISO, the galaxy-ranked baseline, or both side by side")
+    s.add_argument("--method", default="piso", choices=["piso", "ranked", "ranked-slowest", "both"],
+                   help="PISO; ranked = the paper's galaxy-ranked baseline (beams on galaxies in decreasing "
+                        "probability, each its central galaxy's time); ranked-slowest = each beam the time of "
+                        "the slowest galaxy it reaches; both = PISO and ranked side by side")
     s.add_argument("--objective", default="rate", choices=["rate", "rate-unweighted", "probability"],
                    help="beam objective: rate = beam probability (response-weighted, paper Eq. 3) per "
                         "second; rate-unweighted = probability per second; probability = most probable beam")
@@ -85,8 +88,9 @@ def add_parser(sub):
                    help="largest shift of a beam centre from its seed galaxy (default: the cut radius)")
     b = p.add_argument_group("observing block")
     b.add_argument("--start", default="auto",
-                   help="block start: an ISO time in UTC (2026-12-14T03:00), 'now', or 'auto' = now if "
-                        "half of the region's probability is up, else the next time it is")
+                   help="block start: an ISO time in UTC (2026-12-14T03:00), 'now', or 'auto' = the earliest "
+                        "start in the next 24 h reaching 95%% of the best probability observable (weighted by "
+                        "the share of the block each galaxy is up)")
     b.add_argument("--no-schedule", action="store_true",
                    help="only choose the pointings (no order, visibility or slews)")
     b.add_argument("--slew-in-budget", action=argparse.BooleanOptionalAction, default=True,
@@ -117,37 +121,6 @@ def add_parser(sub):
     return p
 
 
-def request_from_args(args):
-    from ..pipeline import PlanRequest, example_paths
-
-    skymap, catalog = args.skymap, args.catalog
-    if args.example:
-        ex_map, ex_cat = example_paths()
-        skymap = skymap or ex_map
-        catalog = catalog or ex_cat
-    if not skymap:
-        raise PisoError("give a SKYMAP (or --example)")
-    if not catalog:
-        raise PisoError("give a galaxy --catalog (e.g. GLADE+; see the README for where to get it)")
-    from ..alerts.fetch import resolve_skymap
-
-    skymap = resolve_skymap(skymap)  # an http(s) URL or GraceDB superevent id: a cached local file
-    columns = None
-    if args.columns:
-        from ..catalogs import parse_column_map
-
-        columns = parse_column_map(args.columns)
-    return PlanRequest(
-        skymap=skymap, catalog=catalog, columns=columns, telescope=args.telescope, band=args.band,
-        frequency=args.frequency, beam=args.beam, cutoff=args.cutoff, time_budget=args.time,
-        reference_time=args.ref_time, reference_distance=args.ref_distance,
-        luminosity=args.luminosity, snr=args.snr, spectral_index=args.spectral_index,
-        cap=args.cap, min_exposure=args.min_exposure,
-        weight=args.weight, missing=args.missing_weight, level=args.level,
-        distance_range=tuple(args.distance_range) if args.distance_range else None,
-        objective=args.objective, claim=args.claim, shift_radius=args.shift_radius)
-
-
 def _outputs(path, methods):
     from pathlib import Path
 
@@ -158,7 +131,7 @@ def _outputs(path, methods):
         raise PisoError(f"{path}: -o takes a .ecsv or .json plan file (telescope formats: --export)")
     out = {methods[0]: path}
     if len(methods) > 1:
-        out["ranked"] = path.with_name(f"{path.stem}.ranked{path.suffix}")
+        out[methods[1]] = path.with_name(f"{path.stem}.{methods[1]}{path.suffix}")
     return out
 
 
@@ -222,7 +195,10 @@ def run(args):
         for t in tables.values():
             t.meta.update({k: v for k, v in (("project", args.project), ("observer", args.observer)) if v})
         for m, fmt, path, _ in exports:
-            texts.update(render_schedule(tables[m], fmt, path))
+            if fmt in ("json", "ecsv"):  # the one plan-file contract, as -o writes it
+                texts[path] = plans[m].to_json() if fmt == "json" else plans[m].to_ecsv()
+            else:
+                texts.update(render_schedule(tables[m], fmt, path))
     for m, path in outputs.items():
         texts[path] = plans[m].to_json() if path.suffix.lower() == ".json" else plans[m].to_ecsv()
     for written in write_files(texts, force=args.force):
