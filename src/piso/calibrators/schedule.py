@@ -107,8 +107,6 @@ def calibrator_timeline(units, idx, tel, model, antenna, start, budget, settings
     for calibrators), and ``info`` with the calibrator units, their set times and what
     was chosen. Targets that cannot be placed are appended to ``left`` with a reason.
     """
-    from ..visibility import observable_window, rise_set
-
     sky_class = Sky
     max_seconds = settings.max_seconds if max_seconds is None else max_seconds
     fill = [int(k) for k in fill]  # placed after the ordered targets, where they fit
@@ -122,32 +120,14 @@ def calibrator_timeline(units, idx, tel, model, antenna, start, budget, settings
     end = start + TimeDelta(budget + (0.0 if settings.slew_in_budget else 4 * 3600.0), format="sec")
     horizon = settings.horizon
 
-    # --- phase-calibrator candidates, observable in the block
-    if cs.phase_calibrator:
-        c = find_calibrator(tel, cs.phase_calibrator, cs.band)
-        s = _record_flux(c, cs.band, freq)
-        cand = _pack([c], [s], ["forced"])
-        max_sep = 180.0
-    else:
-        cand = phase_candidates(tel, cs, freq)
-        max_sep = cs.max_separation_deg
-
-    def observable(pc):
-        if not len(pc.cals):
-            return pc
-        w = observable_window(tel, pc.ra, pc.dec, start, end, horizon=horizon)
-        keep = np.asarray(w.observable, bool)
-        return _pack([c for c, k in zip(pc.cals, keep) if k], pc.flux_jy[keep],
-                     [t for t, k in zip(pc.code, keep) if k])
-
-    cand = observable(cand)
-    if cs.phase_calibrator and not len(cand.cals):
-        raise PisoError(f"calibrators: phase calibrator {cs.phase_calibrator!r} is not observable in the block")
+    # --- phase-calibrator candidates, observable in the block (prepared once per block)
+    B = _block_calibrators(tel, cs, freq, start, end, horizon)
+    cand, max_sep = B.cand, B.max_sep
     tra, tdec = ra[idx], dec[idx]
     assign, sep = assign_phase_calibrators(tra, tdec, cand, max_sep, cs.merge_slack_deg,
                                            preferred=cs.preferred_separation_deg)
     if (assign < 0).any() and cs.fallback and not cs.phase_calibrator:
-        fb = observable(vlbi_candidates(cs, freq, exclude=cand))
+        fb = B.fallback()
         if len(fb.cals):
             miss = assign < 0
             a2, s2 = assign_phase_calibrators(tra[miss], tdec[miss], fb, max_sep, cs.merge_slack_deg,
@@ -158,44 +138,33 @@ def calibrator_timeline(units, idx, tel, model, antenna, start, budget, settings
                              "(code V: compact on VLBI scales, not checked for this configuration)")
             a2 = np.where(used, a2 + len(cand.cals), -1)
             assign[miss], sep[miss] = a2, s2
-            cand = _pack(cand.cals + fb.cals, np.concatenate([cand.flux_jy, fb.flux_jy]), cand.code + fb.code)
+            cand = _pack(cand.cals + fb.cals, np.concatenate([cand.flux_jy, fb.flux_jy]), cand.code + fb.code,
+                         np.concatenate([cand.quality, fb.quality]))
     # keep only the calibrators used (+ up to 4 alternatives per target, for when one is down)
     n_c = len(cand.cals)
     alt_rows = []
     if n_c:
         sep_all = great_circle_deg(tra[:, None], tdec[:, None], cand.ra[None, :], cand.dec[None, :])
+        near = np.argsort(sep_all, axis=1)[:, :6]
         for i in range(idx.size):
-            o = np.argsort(sep_all[i])
-            o = [j for j in o[:6] if sep_all[i, j] <= max_sep and j != assign[i]][:4]
+            o = [int(j) for j in near[i] if sep_all[i, j] <= max_sep and j != assign[i]][:4]
             alt_rows.append(o)
     used_c = sorted(set(assign[assign >= 0].tolist()) | {j for r in alt_rows for j in r})
     remap = {j: m for m, j in enumerate(used_c)}
     phase = _pack([cand.cals[j] for j in used_c], cand.flux_jy[used_c] if used_c else [],
-                  [cand.code[j] for j in used_c])
+                  [cand.code[j] for j in used_c], cand.quality[used_c] if used_c else [])
     t_cal = np.array([remap.get(a, -1) for a in assign], int)
     t_alt = [[remap[j] for j in r] for r in alt_rows] if n_c else [[] for _ in range(idx.size)]
     t_sep = sep
 
     # --- flux calibrators
-    fluxc = flux_candidates(tel, cs) if cs.flux_at != "none" else []
+    fluxc = B.fluxc if cs.flux_at != "none" else []
     # --- combined sky: targets, phase cals, flux cals
     m_p, m_f = len(phase.cals), len(fluxc)
     all_ra = np.concatenate([ra, phase.ra, [c.ra_deg for c in fluxc]])
     all_dec = np.concatenate([dec, phase.dec, [c.dec_deg for c in fluxc]])
     sky = sky_class(tel, all_ra, all_dec, start)
-    cal_ra, cal_dec = all_ra[n:], all_dec[n:]
-    c_rel = np.zeros(m_p + m_f)
-    c_set = np.zeros(m_p + m_f)
-    if m_p + m_f:
-        vis = rise_set(tel, cal_ra, cal_dec, start, horizon=horizon)
-        rise_s = np.ma.filled((vis.rise - start).to_value("s"), np.inf)
-        set_c = np.ma.filled((vis.set - start).to_value("s"), np.inf)
-        set_c = np.where(vis.up_at_start | (set_c > rise_s), set_c, set_c + 86164.0905)
-        set_c = np.where(vis.always_up, np.inf, set_c)
-        c_rel = np.where(vis.up_at_start | vis.always_up, 0.0, rise_s)
-        c_set = np.where(vis.never_up, -np.inf, set_c)
-        w = observable_window(tel, cal_ra, cal_dec, start, end, horizon=horizon)
-        c_set = np.where(np.asarray(w.observable, bool), c_set, -np.inf)  # declination limits, Sun
+    c_rel, c_set = B.times(list(phase.cals) + list(fluxc))
     all_rel = np.concatenate([release, c_rel])
     all_set = np.concatenate([set_s, c_set])
     phase_len, flux_len = float(np.ceil(cs.phase_scan_s)), float(np.ceil(cs.flux_scan_s))  # whole seconds
@@ -338,6 +307,80 @@ def calibrator_timeline(units, idx, tel, model, antenna, start, budget, settings
             "target_cal": {int(k): (int(t_cal[i]), float(t_sep[i])) for i, k in enumerate(idx)},
             "P0": P0, "F0": F0, "freq_ghz": freq}
     return scans, info
+
+
+_BLOCK_CACHE = {}
+"""Calibrator candidates and their rise/set times, per block (a plan re-times one block many times)."""
+
+
+class _BlockCals:
+    """The calibrators a block may use, found and timed once (see :func:`_block_calibrators`)."""
+
+    def __init__(self, tel, cs, freq, start, end, horizon):
+        self.tel, self.cs, self.freq, self.start, self.end, self.horizon = tel, cs, freq, start, end, horizon
+        self._times, self._fb = {}, None
+        if cs.phase_calibrator:
+            c = find_calibrator(tel, cs.phase_calibrator, cs.band)
+            cand = _pack([c], [_record_flux(c, cs.band, freq)], ["forced"])
+            self.max_sep = 180.0
+        else:
+            cand = phase_candidates(tel, cs, freq)
+            self.max_sep = cs.max_separation_deg
+        self.cand = self._observable(cand)
+        if cs.phase_calibrator and not len(self.cand.cals):
+            raise PisoError(f"calibrators: phase calibrator {cs.phase_calibrator!r} is not observable in the block")
+        self.fluxc = flux_candidates(tel, cs) if cs.flux_at != "none" else []
+
+    def _observable(self, pc):
+        from ..visibility import observable_window
+
+        if not len(pc.cals):
+            return pc
+        w = observable_window(self.tel, pc.ra, pc.dec, self.start, self.end, horizon=self.horizon)
+        keep = np.asarray(w.observable, bool)
+        return _pack([c for c, k in zip(pc.cals, keep) if k], pc.flux_jy[keep],
+                     [t for t, k in zip(pc.code, keep) if k], pc.quality[keep])
+
+    def fallback(self):
+        if self._fb is None:
+            self._fb = self._observable(vlbi_candidates(self.cs, self.freq, exclude=self.cand))
+        return self._fb
+
+    def times(self, cals):
+        """``(release, set)`` seconds from the start of each calibrator (-inf set: unusable)."""
+        from ..visibility import observable_window, rise_set
+
+        new = [c for c in cals if id(c) not in self._times]
+        if new:
+            cra = np.array([c.ra_deg for c in new], float)
+            cdec = np.array([c.dec_deg for c in new], float)
+            start, horizon = self.start, self.horizon
+            vis = rise_set(self.tel, cra, cdec, start, horizon=horizon)
+            rise_s = np.ma.filled((vis.rise - start).to_value("s"), np.inf)
+            set_c = np.ma.filled((vis.set - start).to_value("s"), np.inf)
+            set_c = np.where(vis.up_at_start | (set_c > rise_s), set_c, set_c + 86164.0905)
+            set_c = np.where(vis.always_up, np.inf, set_c)
+            rel = np.where(vis.up_at_start | vis.always_up, 0.0, rise_s)
+            set_c = np.where(vis.never_up, -np.inf, set_c)
+            w = observable_window(self.tel, cra, cdec, start, self.end, horizon=horizon)
+            set_c = np.where(np.asarray(w.observable, bool), set_c, -np.inf)  # declination limits, Sun
+            for c, r, st in zip(new, rel, set_c):
+                self._times[id(c)] = (float(r), float(st))
+        t = np.array([self._times[id(c)] for c in cals], float).reshape(-1, 2)
+        return t[:, 0].copy(), t[:, 1].copy()
+
+
+def _block_calibrators(tel, cs, freq, start, end, horizon):
+    """:class:`_BlockCals` of this block, from a small cache (same telescope, settings, times)."""
+    key = (tel.name, repr(tel.location), repr(getattr(tel, "elevation_limit", None)),
+           repr(getattr(tel, "dec_min", None)), repr(getattr(tel, "dec_max", None)), repr(cs), freq, float(start.jd1), float(start.jd2), float(end.jd1),
+           float(end.jd2), repr(horizon))
+    b = _BLOCK_CACHE.get(key)
+    if b is None:
+        if len(_BLOCK_CACHE) >= 8:
+            _BLOCK_CACHE.pop(next(iter(_BLOCK_CACHE)))
+        b = _BLOCK_CACHE[key] = _BlockCals(tel, cs, freq, start, end, horizon)
+    return b
 
 
 def _record_flux(c, band, freq):
