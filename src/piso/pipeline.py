@@ -458,9 +458,13 @@ def observe(inputs: Inputs, method, settings, *, iterations=4) -> Plan:
         if best is not None and s["probability"] <= best.summary["probability"]:
             break  # a smaller selection did no better: the first best stands
         best = sched
+        # the block minus what the last schedule spent besides exposure (slews, waits,
+        # calibrators, set-up), but never less than it spent on targets: the time of the
+        # pointings left out goes back to the selection, and a round cannot shrink the
+        # budget below what the block can use (no cascade of ever smaller selections)
         overhead = (s["total_slew_s"] * settings.slew_in_budget + s.get("idle_s", 0.0)
                     + s.get("total_calibrator_s", 0.0) + s.get("setup_s", 0.0))
-        new_budget = float(np.floor(block - overhead))
+        new_budget = float(np.floor(max(block - overhead, s.get("total_exposure_s", 0.0))))
         if not s.get("left_out_pointings") or abs(new_budget - budget) < inputs.exposure.minimum_s \
                 or new_budget < inputs.exposure.minimum_s:
             break

@@ -252,6 +252,9 @@ def calibrator_timeline(units, idx, tel, model, antenna, start, budget, settings
                 deferred.sort(key=up_at)
                 continue
         i = pos[k]
+        if all_set[k] < max(W.t, all_rel[k]) + durations[k] - 1e-6:  # set (or sets) before it can be done
+            left.append((int(k), SETS))
+            continue
         options = [t_cal[i]] + [a for a in t_alt[i] if a != t_cal[i]]
         reasons = []
         done = False
