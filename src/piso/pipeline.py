@@ -426,10 +426,11 @@ def observe(inputs: Inputs, method, settings, *, iterations=4) -> Plan:
     scheduled (:func:`piso.schedule.schedule_plan`: order, calibrators, timing, and a
     cut of whole pointings by value when the block overruns). When overheads count in
     the budget the selection is made again with the block minus the overheads of the
-    last schedule (slews, waits, calibrators, set-up), at most ``iterations`` times,
-    while that covers more probability and something was cut (the selection budget
-    only decreases, so the loop ends); every round is reported in
-    ``summary["replan_iterations"]``.
+    last schedule (slews, waits, calibrators, set-up; never less than it spent on
+    targets), or, when everything fitted and the block waited or ended early, with a
+    larger budget (x1.5, at most half-way to the smallest budget that had to cut), at
+    most ``iterations`` times while that covers more probability; every round is
+    reported in ``summary["replan_iterations"]``.
     """
     from astropy.time import TimeDelta
 
@@ -447,26 +448,35 @@ def observe(inputs: Inputs, method, settings, *, iterations=4) -> Plan:
                   window_s=window[ok])
     unobservable = {"n_galaxies": int(np.count_nonzero(~ok)), "probability": float(pr.prob[~ok].sum())}
     best, budget, rounds = None, block, []
+    cut_at = block  # the smallest selection budget whose schedule had to cut pointings
     for _ in range(max(1, iterations)):
         plan = run(inputs, method, problem=sub, budget_s=budget)
         sched = schedule_plan(plan, inputs.telescope, settings, budget_s=block,
                               keep_order=method.startswith("ranked"))
         s = sched.summary
+        cut = bool(s.get("left_out_pointings"))
         rounds.append({"selection_budget_s": float(budget), "n_selected": len(plan.pointings),
                        "n_pointings": s["n_pointings"], "probability": s["probability"],
                        "n_cut": len(s.get("left_out_pointings", []))})
         if best is not None and s["probability"] <= best.summary["probability"]:
-            break  # a smaller selection did no better: the first best stands
+            break  # this round did no better: the best stands
         best = sched
-        # the block minus what the last schedule spent besides exposure (slews, waits,
-        # calibrators, set-up), but never less than it spent on targets: the time of the
-        # pointings left out goes back to the selection, and a round cannot shrink the
-        # budget below what the block can use (no cascade of ever smaller selections)
-        overhead = (s["total_slew_s"] * settings.slew_in_budget + s.get("idle_s", 0.0)
-                    + s.get("total_calibrator_s", 0.0) + s.get("setup_s", 0.0))
-        new_budget = float(np.floor(max(block - overhead, s.get("total_exposure_s", 0.0))))
-        if not s.get("left_out_pointings") or abs(new_budget - budget) < inputs.exposure.minimum_s \
-                or new_budget < inputs.exposure.minimum_s:
+        if cut:
+            cut_at = min(cut_at, budget)
+            # the block minus what this schedule spent besides exposure (slews, waits,
+            # calibrators, set-up), but never less than it spent on targets: a round does not
+            # shrink the budget below what the block can use (no cascade of ever smaller selections)
+            overhead = (s["total_slew_s"] * settings.slew_in_budget + s.get("idle_s", 0.0)
+                        + s.get("total_calibrator_s", 0.0) + s.get("setup_s", 0.0))
+            new_budget = float(np.floor(max(block - overhead, s.get("total_exposure_s", 0.0))))
+        elif s.get("idle_s", 0.0) + (block - s.get("block_used_s", block)) >= inputs.exposure.minimum_s \
+                and cut_at - budget >= 2 * inputs.exposure.minimum_s:
+            # everything fitted and the block waited or ended early: the time goes back to the
+            # selection (a larger one, at most half-way to the budget that had to cut)
+            new_budget = float(np.floor(min(1.5 * budget, 0.5 * (budget + cut_at))))
+        else:
+            break
+        if abs(new_budget - budget) < inputs.exposure.minimum_s or new_budget < inputs.exposure.minimum_s:
             break
         budget = new_budget
     s = best.summary
