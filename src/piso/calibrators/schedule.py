@@ -528,7 +528,9 @@ def _clustered_order(ok_t, t_cal, pos, sky, model, all_set, all_rel, dur, P0, cs
             az, el = sky(nodes, t_est)
             tc = model.pairwise(az, el)
             s0 = int(np.flatnonzero(nodes == (lead if c == cals[lead_group] else first_of(mem)))[0])
-            order, dropped = nnls_order(tc, s0, duration=dur[nodes], time_cost=tc, release=all_rel[nodes],
+            # set times as deadlines: a target that sets early is not left to the end of its group
+            order, dropped = nnls_order(tc, s0, deadline=np.maximum(all_set[nodes], t_est + dur[nodes]),
+                                        duration=dur[nodes], time_cost=tc, release=all_rel[nodes],
                                         t0=t_est, max_seconds=budget_share)
             order = np.concatenate([order, dropped])
             mem = [int(nodes[o]) for o in order]
