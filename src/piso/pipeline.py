@@ -457,7 +457,8 @@ def observe(inputs: Inputs, method, settings, *, iterations=4) -> Plan:
         cut = bool(s.get("left_out_pointings"))
         rounds.append({"selection_budget_s": float(budget), "n_selected": len(plan.pointings),
                        "n_pointings": s["n_pointings"], "probability": s["probability"],
-                       "n_cut": len(s.get("left_out_pointings", []))})
+                       "n_cut": len(s.get("left_out_pointings", [])),
+                       "exposure_s": float(s.get("total_exposure_s", 0.0)), "idle_s": float(s.get("idle_s", 0.0))})
         if best is not None and s["probability"] <= best.summary["probability"]:
             break  # this round did no better: the best stands
         best = sched

@@ -336,3 +336,32 @@ def test_covered_probability_grows_with_the_budget(skymaps):
         _check_whole(plan)
         got.append(plan.probability)
     assert all(b >= a - 1e-12 for a, b in zip(got, got[1:])), got
+
+
+# --- re-plan rounds and the calibrator cache (issue 10 item 4, issue 12) -------------------
+
+def test_replan_never_shrinks_below_what_the_block_used(real_plans):
+    """Each re-plan round selects at least the target time the previous schedule placed,
+    and the plan kept is the best round."""
+    for key, plan in real_plans.items():
+        rounds = plan.summary["replan_iterations"]
+        for prev, r in zip(rounds, rounds[1:]):
+            assert r["selection_budget_s"] >= np.floor(prev["exposure_s"]) - 1e-6, (key, rounds)
+        assert plan.probability == pytest.approx(max(r["probability"] for r in rounds), rel=1e-12), key
+
+
+def test_calibrator_cache_gives_the_same_block():
+    """The per-block calibrator cache changes nothing: a block timed with a cold cache and
+    again with a warm one has the same scans."""
+    from piso.calibrators import schedule as cal_schedule
+    from piso.calibrators.select import CalibratorSettings
+
+    plan = _overrunning_plan(n=12)
+    sset = ScheduleSettings(start=START, calibrators=CalibratorSettings(config="D", cycle_s=1800.0))
+    budget = 0.6 * sum(p.exposure_s for p in plan.pointings)
+    cal_schedule._BLOCK_CACHE.clear()
+    cold = schedule_plan(plan, VLA, sset, budget_s=budget)
+    assert cal_schedule._BLOCK_CACHE  # filled
+    warm = schedule_plan(plan, VLA, sset, budget_s=budget)
+    key = lambda p: [(x.name, x.kind, x.start_utc, x.stop_utc, x.slew_s) for x in p.scans]  # noqa: E731
+    assert key(cold) == key(warm) and any(x.kind == "phase" for x in cold.scans)
