@@ -57,6 +57,7 @@ from .visibility import (
     _quiet_iers,
     altaz,
     hour_angle,
+    observable_mask,  # re-exported: it lives in piso.visibility
     observable_window,
     rise_set,
 )
@@ -156,34 +157,6 @@ class ScheduleSettings:
 
             if not isinstance(self.calibrators, CalibratorSettings):
                 raise PisoError("ScheduleSettings: calibrators must be a CalibratorSettings or None")
-
-
-def observable_mask(telescope, ra_deg, dec_deg, start, end, horizon=None, min_duration=0.0):
-    """Which targets can be observed at all between ``start`` and ``end``.
-
-    For the planner: galaxies outside the mask can be removed before
-    planning, so that no beam is spent on them.
-
-    Parameters
-    ----------
-    telescope : `~piso.telescopes.Telescope` or str
-    ra_deg, dec_deg : array_like
-        ICRS positions (degrees).
-    start, end : `~astropy.time.Time`
-        The block.
-    horizon : `~astropy.units.Quantity` or float, optional
-        Elevation limit; default the telescope's.
-    min_duration : `~astropy.units.Quantity` or float
-        Shortest useful window (seconds if a number), e.g. the exposure.
-
-    Returns
-    -------
-    `numpy.ndarray` of bool
-        True where the first window in the block is at least ``min_duration``
-        long (declination limits, elevation limit and Sun distance included).
-    """
-    win = observable_window(telescope, ra_deg, dec_deg, Time(start), Time(end), horizon=horizon)
-    return win.observable & (win.duration.to_value(u.s) >= _seconds(min_duration, "min_duration"))
 
 
 class _Sky:

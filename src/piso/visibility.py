@@ -57,6 +57,7 @@ __all__ = [
     "fraction_up",
     "hour_angle",
     "next_time_up",
+    "observable_mask",
     "observable_window",
     "rise_set",
 ]
@@ -408,6 +409,103 @@ def observable_window(
         reason=reason.astype(str),
         sun_separation=sep * u.deg,
     )
+
+
+def _seconds(x, name):
+    if isinstance(x, u.Quantity):
+        try:
+            return float(x.to_value(u.s))
+        except u.UnitConversionError:
+            raise PisoError(f"{name}: {x} is not a time") from None
+    return float(x)
+
+
+def _sun_vectors(start, span_s, step_s=3600.0):
+    """Geocentric apparent Sun unit vectors on a grid of ``step_s`` over ``[0, span_s]`` (s)."""
+    n = max(2, int(np.ceil(span_s / step_s)) + 1)
+    grid = np.linspace(0.0, max(span_s, 1.0), n)
+    with _quiet_iers():
+        sun = get_sun(start + TimeDelta(grid, format="sec"))
+    ra, dec = np.radians(sun.ra.deg), np.radians(sun.dec.deg)
+    return grid, np.stack([np.cos(dec) * np.cos(ra), np.cos(dec) * np.sin(ra), np.sin(dec)], axis=-1)
+
+
+def _sun_separation_at(ra, dec, start, offset_s, span_s):
+    """Distance (deg) of each target from the Sun at ``start + offset_s`` (one Sun per hour,
+    interpolated: the Sun moves 0.04° an hour, so the error is below 1e-5 deg)."""
+    grid, sun = _sun_vectors(start, span_s)
+    x = np.clip(np.asarray(offset_s, float), grid[0], grid[-1])
+    k = np.clip(np.searchsorted(grid, x, side="right") - 1, 0, grid.size - 2)
+    f = ((x - grid[k]) / (grid[k + 1] - grid[k]))[..., None]
+    s = (1 - f) * sun[k] + f * sun[k + 1]
+    s /= np.linalg.norm(s, axis=-1, keepdims=True)
+    r, d = np.radians(ra), np.radians(dec)
+    t = np.stack([np.cos(d) * np.cos(r), np.cos(d) * np.sin(r), np.sin(d)], axis=-1)
+    chord = np.linalg.norm(t - s, axis=-1)
+    return np.degrees(2 * np.arcsin(np.clip(chord / 2, 0.0, 1.0)))
+
+
+def observable_mask(telescope, ra_deg, dec_deg, start, end, horizon=None, min_duration=0.0,
+                    sun_avoidance=None):
+    """Which targets can be observed at all between ``start`` and ``end``.
+
+    For the planner: galaxies outside the mask can be removed before
+    planning, so that no beam is spent on them. The same windows as
+    :func:`observable_window` (declination limits, elevation limit, Sun
+    distance at the window start), computed in plain numpy: one CIRS
+    transform at ``start``, analytic rise and set, and one Sun position per
+    hour of the block, interpolated.
+
+    Parameters
+    ----------
+    telescope : `~piso.telescopes.Telescope` or str
+    ra_deg, dec_deg : array_like
+        ICRS positions (degrees).
+    start, end : `~astropy.time.Time`
+        The block.
+    horizon : `~astropy.units.Quantity` or float, optional
+        Elevation limit; default the telescope's.
+    min_duration : `~astropy.units.Quantity` or float
+        Shortest useful window (seconds if a number), e.g. the exposure.
+    sun_avoidance : `~astropy.units.Quantity` or float, optional
+        Smallest distance from the Sun; default the telescope's.
+
+    Returns
+    -------
+    `numpy.ndarray` of bool
+        True where the first window in the block is at least ``min_duration``
+        long.
+    """
+    tel = _telescope(telescope)
+    start, end = Time(start), Time(end)
+    span = float((end - start).to_value(u.s))
+    if span <= 0:
+        raise PisoError("observable_mask: end must be after start")
+    sun_min = (tel.sun_avoidance.to_value(u.deg) if sun_avoidance is None
+               else float(_deg(sun_avoidance, "sun_avoidance")))
+    h = _horizon(tel, horizon)
+    ra, dec = np.broadcast_arrays(_deg(ra_deg, "ra"), _deg(dec_deg, "dec"))
+    ok = (dec <= tel.dec_max.to_value(u.deg)) & (dec >= tel.dec_min.to_value(u.deg))
+    if not ok.any():
+        return ok
+    ra_app, dec_app = _apparent(ra, dec, start)
+    lat = tel.location.lat.deg
+    ha0 = (_local_era(tel, start) - ra_app) % 360.0
+    cos_h0 = _cos_h0(lat, dec_app, h)
+    always = cos_h0 <= -1.0
+    never = ~(cos_h0 < 1.0)
+    h0 = np.degrees(np.arccos(np.clip(cos_h0, -1.0, 1.0)))
+    up = always | (~never & ((ha0 <= h0) | (ha0 >= 360.0 - h0)))
+    to_set = np.where(always | never, np.inf, ((h0 - ha0) % 360.0) / SIDEREAL_RATE)
+    to_rise = np.where(always | never, np.inf, ((-h0 - ha0) % 360.0) / SIDEREAL_RATE)
+    w0 = np.where(up, 0.0, to_rise)
+    w1 = np.where(up, to_set, np.where(to_set > to_rise, to_set, to_set + SIDEREAL_DAY))
+    w1 = np.minimum(w1, span)
+    ok &= ~never & (w0 < span)
+    if ok.any():
+        sep = _sun_separation_at(ra[ok], dec[ok], start, w0[ok], span)
+        ok[ok] = sep >= sun_min
+    return ok & (w1 - w0 >= _seconds(min_duration, "min_duration"))
 
 
 # ----------------------------------------------------------------------------

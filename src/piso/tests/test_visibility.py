@@ -6,7 +6,7 @@ import warnings
 import astropy.units as u
 import numpy as np
 import pytest
-from astropy.coordinates import AltAz, SkyCoord
+from astropy.coordinates import AltAz, SkyCoord, get_sun
 from astropy.time import Time
 
 from piso.errors import PisoError
@@ -16,6 +16,7 @@ from piso.visibility import (
     altaz,
     fraction_up,
     next_time_up,
+    observable_mask,
     observable_window,
     rise_set,
 )
@@ -216,3 +217,28 @@ def test_next_time_up_partial_region_warns():
     with pytest.warns(UserWarning, match="at most 0.7"):
         t = next_time_up("vla", ra, dec, p, START, min_fraction=0.9)
     assert fraction_up("vla", ra, dec, p, t + 1 * u.s) == pytest.approx(0.7)
+
+
+@pytest.mark.parametrize("when", ["2026-12-15T10:00:00", "2027-06-01T03:00:00"])
+@pytest.mark.parametrize("name", ["vla", "meerkat"])
+def test_observable_mask_matches_observable_window(name, when):
+    """The vectorised mask (one Sun per hour) gives the windows of observable_window (Sun per target)."""
+    tel = get_telescope(name)
+    rng = np.random.default_rng(len(name) * 1000 + int(when[5:7]))
+    ra, dec = rng.uniform(0, 360, 3000), np.rad2deg(np.arcsin(rng.uniform(-1, 1, 3000)))
+    start = Time(when)
+    sun = get_sun(start + 3 * u.h)  # put targets near the Sun-avoidance edge too
+    ra[:500] = sun.ra.deg + rng.uniform(-1, 1, 500) * (tel.sun_avoidance.to_value(u.deg) + 2)
+    dec[:500] = np.clip(sun.dec.deg + rng.uniform(-3, 3, 500), -89, 89)
+    for hours, min_s in ((7.5, 60.0), (2.0, 1800.0)):
+        end = start + hours * u.h
+        win = observable_window(tel, ra, dec, start, end)
+        expected = win.observable & (win.duration.to_value(u.s) >= min_s)
+        mask = observable_mask(tel, ra, dec, start, end, min_duration=min_s * u.s)
+        # only targets within a second of a limit may differ
+        differ = np.flatnonzero(mask != expected)
+        near_sun = np.abs(win.sun_separation.to_value(u.deg) - tel.sun_avoidance.to_value(u.deg)) < 1e-3
+        near_len = np.abs(win.duration.to_value(u.s) - min_s) < 1.0
+        assert np.all(near_sun[differ] | near_len[differ]), differ
+        assert expected.sum() > 100 and (~expected).sum() > 100
+    assert observable_mask("vla", [10.0], [-60.0], start, start + 1 * u.h).tolist() == [False]

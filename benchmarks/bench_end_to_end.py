@@ -1,0 +1,242 @@
+#!/usr/bin/env python
+"""Whole-process wall time and peak memory of ``piso plan`` (issue 12).
+
+Every case runs ``piso plan MAP --catalog CAT ... -q -o plan.json`` in its own process
+and measures the wall time and the peak RSS of that child (``resource.getrusage
+(RUSAGE_CHILDREN)`` after it ends, which on Linux is the largest child so far, so the
+children are run from a fresh grandchild each). Beside each map: the time ligo.skymap
+takes to read it (``read_sky_map(path, moc=True)``), whole process (import + read)
+and the read call alone, in the same run; beside gwemopt's galaxy mode when its venv
+exists (``/work/peers-venv``, see ``benchmarks/peers/``), else a note.
+
+Catalogs: synthetic GLADE+ text files (40 columns, ``null`` for missing), galaxies
+drawn uniformly in each map's 90 % credible volume (``piso.catalogs.uniform_in_volume``,
+masses from 50MGC), seeded, cached in ``--cache``; and the bundled 50MGC catalog.
+
+    python benchmarks/bench_end_to_end.py                       # all cases, this checkout
+    python benchmarks/bench_end_to_end.py --piso-path /work/main/src --label before
+    python benchmarks/bench_end_to_end.py --cases S190425z-1e5 --repeat 3
+    python benchmarks/bench_end_to_end.py --markdown benchmarks/results/end_to_end.md
+"""
+
+import argparse
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+SRC = HERE.parent / "src"
+SHARED = Path(os.environ.get("PISO_SHARED_DATA", HERE.parent.parent / "shared" / "data"))
+SKY = SHARED / "skymaps"
+PEERS_PY = Path(os.environ.get("PISO_PEERS_PYTHON", "/work/peers-venv/bin/python"))
+PISO = str(Path(sys.executable).parent / "piso") if (Path(sys.executable).parent / "piso").exists() \
+    else (shutil.which("piso") or "piso")
+TELESCOPES = {"VLA S": ["--telescope", "vla", "--band", "S"],
+              "MeerKAT L": ["--telescope", "meerkat", "--band", "L"]}
+
+#: name -> (sky map, catalog: number of synthetic galaxies or "50MGC")
+CASES = {
+    "S190425z-1e5": (SKY / "S190425z_bayestar.fits.gz", 100_000),
+    "GW170817-dense-1e4": (SKY / "GW170817_skymap.fits.gz", 10_000),
+    "GW170817-50MGC": (SKY / "GW170817_skymap.fits.gz", "50MGC"),
+    "S200105ae-1e5": (SKY / "S200105ae.fits.gz", 100_000),
+    "S230518h-1e5": (SKY / "S230518hbayestar.multiorder.fits", 100_000),
+    "S240422ed-1e5": (SKY / "S240422ed_bayestar.fits.gz", 100_000),
+    "MS181101ab-1e5": (SKY / "MS181101ab_bayestar.multiorder.fits", 100_000),
+}
+DENSE = {"GW170817-dense-1e4"}
+
+
+def write_glade_text(catalog, path):
+    """A GalaxyCatalog as GLADE+ text (40 columns, ``null`` where piso reads nothing)."""
+    import numpy as np
+
+    n = len(catalog)
+    cols = [np.full(n, "null", dtype=object) for _ in range(40)]
+    cols[0] = np.arange(1, n + 1).astype(str)
+    cols[7] = np.full(n, "G", dtype=object)
+    cols[8] = np.char.mod("%.6f", catalog.ra_deg)
+    cols[9] = np.char.mod("%.6f", catalog.dec_deg)
+    cols[28] = np.char.mod("%.7f", catalog.distance_mpc * 67.7 / 299792.458)
+    cols[32] = np.char.mod("%.6f", catalog.distance_mpc)
+    cols[34] = np.full(n, "1", dtype=object)
+    cols[35] = np.char.mod("%.5g", catalog.mass_msun / 1e10)
+    cols[37] = np.full(n, "1", dtype=object)
+    lines = [" ".join(row) for row in zip(*cols)]
+    tmp = Path(str(path) + ".tmp")
+    tmp.write_text("\n".join(lines) + "\n")
+    tmp.replace(path)
+
+
+def catalog_for(skymap, n, cache, seed=1):
+    """Path of the catalog of a case (made once, cached)."""
+    if n == "50MGC":
+        sys.path.insert(0, str(SRC))
+        from piso.pipeline import example_paths
+
+        return str(example_paths()[1])
+    path = Path(cache) / f"{Path(skymap).name.split('.')[0]}_{n}_s{seed}.glade.txt"
+    if not path.exists():
+        sys.path.insert(0, str(SRC))
+        from piso.catalogs import read_catalog, uniform_in_volume
+        from piso.localization import Localization
+        from piso.pipeline import example_paths
+
+        loc = Localization.read(str(skymap))
+        cat = uniform_in_volume(loc, n, seed=seed, mass_from=read_catalog(example_paths()[1]))
+        write_glade_text(cat, path)
+    return str(path)
+
+
+_TIMED = r"""
+import json, resource, subprocess, sys, time
+t = time.perf_counter()
+p = subprocess.run(sys.argv[2:], capture_output=True, text=True, env=json.loads(sys.argv[1]))
+wall = time.perf_counter() - t
+ru = resource.getrusage(resource.RUSAGE_CHILDREN)
+print(json.dumps({"wall_s": wall, "peak_mb": ru.ru_maxrss / 1024, "rc": p.returncode,
+                  "stderr": p.stderr[-2000:], "stdout": p.stdout[-4000:]}))
+"""
+
+
+def timed(cmd, env):
+    """Run ``cmd`` from a fresh grandchild: wall time, peak RSS (MB), exit status, output."""
+    out = subprocess.run([sys.executable, "-c", _TIMED, json.dumps(env), *cmd],
+                         capture_output=True, text=True, check=True)
+    return json.loads(out.stdout)
+
+
+def ligo_read(skymap, env):
+    """ligo.skymap's read_sky_map(moc=True): whole process and the call alone."""
+    code = ("import time; t0 = time.perf_counter(); from ligo.skymap.io import read_sky_map; "
+            "t = time.perf_counter(); m = read_sky_map(%r, moc=True); "
+            "print(time.perf_counter() - t, len(m))" % str(skymap))
+    r = timed([sys.executable, "-c", code], env)
+    if r["rc"]:
+        return {"error": r["stderr"].strip().splitlines()[-1:]}
+    call = float(r["stdout"].split()[0])
+    return {"wall_s": r["wall_s"], "call_s": call, "peak_mb": r["peak_mb"]}
+
+
+def plan_summary(path):
+    """Pointings, galaxies and probability of a written plan (JSON)."""
+    try:
+        doc = json.loads(Path(path).read_text())
+    except (OSError, json.JSONDecodeError):
+        return {}
+    s = doc.get("summary", doc)
+    return {k: s.get(k) for k in ("n_pointings", "n_galaxies", "probability")}
+
+
+def run_case(name, telescope, args, env, tmp):
+    skymap, n = CASES[name]
+    cat = catalog_for(skymap, n, args.cache)
+    out = Path(tmp) / f"{name}-{telescope.replace(' ', '')}.json"
+    if out.exists():
+        out.unlink()
+    cmd = [PISO, "plan", str(skymap), "--catalog", cat, *TELESCOPES[telescope],
+           "--time", "7.5h", "-q", "-o", str(out), *args.extra]
+    runs = [timed(cmd, env) for _ in range(args.repeat)]
+    best = min(runs, key=lambda r: r["wall_s"])
+    row = {"case": name, "telescope": telescope, "wall_s": best["wall_s"],
+           "walls_s": [r["wall_s"] for r in runs], "peak_mb": best["peak_mb"], "rc": best["rc"]}
+    if best["rc"]:
+        row["error"] = (best["stderr"].strip().splitlines() or ["?"])[-1]
+    row.update(plan_summary(out))
+    return row
+
+
+def gwemopt_note():
+    if PEERS_PY.exists():
+        return ("gwemopt venv found at %s, but this benchmark does not drive it yet "
+                "(benchmarks/run_all.py does)" % PEERS_PY)
+    return f"gwemopt skipped: no peers venv at {PEERS_PY} (see benchmarks/peers/)"
+
+
+def markdown(rows, maps, meta):
+    lines = [f"# `piso plan` end to end ({meta['label']})", "",
+             f"{meta['when']}; load before/after: {meta['load_before']} / {meta['load_after']}; "
+             f"piso from `{meta['piso_path']}`; best of {meta['repeat']} (all runs listed).", "",
+             "| case | telescope | whole `piso plan` (s) | runs (s) | peak MB | ligo.skymap read: process / call (s) "
+             "| target (s) | pointings | galaxies | probability |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        m = maps.get(r["case"], {})
+        target = 5.0 if (r["case"] in DENSE or r["telescope"].startswith("MeerKAT")) else 3.0
+        if "wall_s" in m:
+            target = min(target, 1.5 * m["wall_s"] + 1.0) if False else target
+            lig = f"{m['wall_s']:.2f} / {m['call_s']:.2f}"
+            target_s = f"{target:.0f} and ≤ {1.5 * m['wall_s'] + 1:.2f}"
+        else:
+            lig, target_s = "-", f"{target:.0f}"
+        if r.get("error"):
+            lines.append(f"| {r['case']} | {r['telescope']} | failed: {r['error'][:80]} | | | {lig} | {target_s} | | | |")
+            continue
+        prob = r.get("probability")
+        lines.append(f"| {r['case']} | {r['telescope']} | {r['wall_s']:.2f} | "
+                     f"{', '.join(f'{w:.2f}' for w in r['walls_s'])} | {r['peak_mb']:.0f} | {lig} | {target_s} | "
+                     f"{r.get('n_pointings', '')} | {r.get('n_galaxies', '')} | "
+                     f"{'' if prob is None else f'{prob:.4f}'} |")
+    if "help" in meta:
+        h = meta["help"]
+        lines += ["", f"`piso --help`: {h['wall_s']:.2f} s (best of {len(h['walls_s'])}: "
+                      f"{', '.join(f'{w:.2f}' for w in h['walls_s'])}), target ≤ 0.5 s."]
+    lines += ["", meta["gwemopt"], ""]
+    return "\n".join(lines)
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--cases", nargs="*", default=list(CASES), choices=list(CASES))
+    parser.add_argument("--telescopes", nargs="*", default=list(TELESCOPES), choices=list(TELESCOPES))
+    parser.add_argument("--repeat", type=int, default=1)
+    parser.add_argument("--piso-path", default=str(SRC), help="PYTHONPATH for the piso runs")
+    parser.add_argument("--label", default="this checkout")
+    parser.add_argument("--cache", default=str(Path(tempfile.gettempdir()) / "piso-bench-e2e"))
+    parser.add_argument("--json", help="also write the rows as JSON here")
+    parser.add_argument("--markdown", help="write the Markdown table here")
+    parser.add_argument("--extra", nargs=argparse.REMAINDER, default=[], help="more piso plan options")
+    args = parser.parse_args(argv)
+    Path(args.cache).mkdir(parents=True, exist_ok=True)
+    env = dict(os.environ, PYTHONPATH=args.piso_path)
+    meta = {"label": args.label, "piso_path": args.piso_path, "repeat": args.repeat,
+            "when": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
+            "load_before": " ".join(os.getloadavg().__repr__().strip("()").split(", ")[:3]),
+            "gwemopt": gwemopt_note()}
+    helps = [timed([PISO, "--help"], env) for _ in range(max(3, args.repeat))]
+    meta["help"] = {"wall_s": min(h["wall_s"] for h in helps), "walls_s": [h["wall_s"] for h in helps]}
+    print(f"piso --help: {meta['help']['wall_s']:.2f} s", flush=True)
+    rows, maps = [], {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for name in args.cases:
+            skymap = CASES[name][0]
+            if not skymap.exists():
+                print(f"{name}: missing {skymap}", flush=True)
+                continue
+            reads = [ligo_read(skymap, env) for _ in range(args.repeat)]
+            good = [r for r in reads if "wall_s" in r]
+            maps[name] = min(good, key=lambda r: r["wall_s"]) if good else reads[0]
+            for telescope in args.telescopes:
+                row = run_case(name, telescope, args, env, tmp)
+                rows.append(row)
+                m = maps[name]
+                print(f"{name:20s} {telescope:10s} {row['wall_s']:6.2f} s {row['peak_mb']:6.0f} MB "
+                      f"(runs {', '.join(f'{w:.2f}' for w in row['walls_s'])}) "
+                      f"ligo.skymap {m.get('wall_s', float('nan')):.2f}/{m.get('call_s', float('nan')):.2f} s "
+                      f"ptg {row.get('n_pointings')} gal {row.get('n_galaxies')} p {row.get('probability')}"
+                      f"{'  ERROR ' + row['error'] if row.get('error') else ''}", flush=True)
+    meta["load_after"] = " ".join(os.getloadavg().__repr__().strip("()").split(", ")[:3])
+    print(meta["gwemopt"])
+    if args.json:
+        Path(args.json).write_text(json.dumps({"meta": meta, "rows": rows, "ligo_skymap": maps}, indent=1))
+    if args.markdown:
+        Path(args.markdown).write_text(markdown(rows, maps, meta))
+
+
+if __name__ == "__main__":
+    main()
