@@ -11,8 +11,8 @@ The package follows the paper's flowchart:
 7. :mod:`piso.planner`      -- greedy selection of beams (PISO) and the galaxy-ranked baseline.
 """
 
-from ._config import configure_offline
+from ._config import configure_offline_lazily
 
-configure_offline()
+configure_offline_lazily()
 
 __version__ = "0.1.0"

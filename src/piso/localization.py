@@ -40,7 +40,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import astropy.units as u
-import healpy as hp
 import numpy as np
 from scipy.optimize import brentq
 from scipy.special import ndtr
@@ -66,12 +65,27 @@ def _read_error(path, message):
     return PisoError(f"{path}: {message}")
 
 
-def _uniq_to_order_ipix(uniq):
-    """NUNIQ -> (order, NESTED pixel index)."""
-    from ligo.skymap.moc import uniq2nest
+#: The smallest NUNIQ index of each order 0..29 (4 * 4**order).
+_UNIQ_STARTS = np.int64(4) << (2 * np.arange(30, dtype=np.int64))
 
-    order, ipix = uniq2nest(np.asarray(uniq, dtype=np.int64))
-    return order.astype(np.int64), ipix.astype(np.int64)
+
+def _uniq_to_order_ipix(uniq):
+    """NUNIQ -> (order, NESTED pixel index), in exact integer arithmetic."""
+    uniq = np.asarray(uniq, dtype=np.int64)
+    order = np.searchsorted(_UNIQ_STARTS, uniq, side="right").astype(np.int64) - 1
+    return order, uniq - _UNIQ_STARTS[np.maximum(order, 0)]
+
+
+def _nside_to_pixarea(nside):
+    return _FOUR_PI / (12 * int(nside) ** 2)
+
+
+def _npix_to_nside(npix):
+    """NSIDE of a map of ``npix`` pixels; ValueError unless npix = 12 NSIDE^2 with NSIDE a power of 2."""
+    nside = int(round(np.sqrt(npix / 12)))
+    if npix <= 0 or 12 * nside * nside != npix or nside & (nside - 1):
+        raise ValueError(f"{npix} is not a valid number of HEALPix pixels")
+    return nside
 
 
 def _flat_to_moc(nest_columns, npix):
@@ -231,11 +245,13 @@ class Localization:
                 prob = columns.pop("PROB")
                 npix = prob.size
                 nside = meta["nside"]
-                cols = [prob / hp.nside2pixarea(nside)]
+                cols = [prob / _nside_to_pixarea(nside)]
                 names = [n for n in ("DISTMU", "DISTSIGMA", "DISTNORM") if n in columns]
                 cols += [columns.pop(n) for n in names]
                 if meta["ordering"] == "RING":
-                    r = hp.nest2ring(nside, np.arange(npix))
+                    from astropy_healpix.core import nested_to_ring
+
+                    r = nested_to_ring(np.arange(npix), nside)
                     cols = [c[r] for c in cols]
                     del r
                 del prob, columns
@@ -364,9 +380,10 @@ class Localization:
         out = np.full(ra.shape, -1, dtype=np.int64)
         if not np.any(ok):
             return out
-        theta = np.deg2rad(90.0 - dec[ok])
-        phi = np.deg2rad(np.mod(ra[ok], 360.0))
-        ipix = hp.ang2pix(1 << self._max_order, theta, phi, nest=True)
+        from astropy_healpix.core import lonlat_to_healpix
+
+        ipix = lonlat_to_healpix(np.deg2rad(np.mod(ra[ok], 360.0)) * u.rad, np.deg2rad(dec[ok]) * u.rad,
+                                 1 << self._max_order, order="nested")
         # cells sorted by first max-order pixel; the tiling is exact, so the
         # containing cell is the last one starting at or before ipix
         j = np.searchsorted(self._starts, ipix, side="right") - 1
@@ -655,7 +672,7 @@ def _read_healpix_table(path):
         meta["ordering"] = ordering
         npix = columns["PROB"].size
         try:
-            nside = hp.npix2nside(npix)
+            nside = _npix_to_nside(npix)
         except ValueError:
             raise _read_error(
                 path, f"not a HEALPix sky map: {npix} pixels is not 12 NSIDE^2"
@@ -669,17 +686,42 @@ def _read_healpix_table(path):
     return columns, meta
 
 
+def _objid(value):
+    """OBJECT as ligo.skymap gives it: an int if it is one (or an ``...:N`` id), else a string."""
+    text = str(value).strip()
+    for candidate in (text, text.rsplit(":", 1)[-1] if text.count(":") == 2 else None):
+        try:
+            return int(candidate)
+        except (TypeError, ValueError):
+            pass
+    return text
+
+
+def _iso_to_gps(value):
+    from astropy.time import Time
+
+    return Time(str(value), scale="utc").gps
+
+
+#: Header card -> (metadata key, conversion), with ligo.skymap's key names.
+_META_CARDS = {
+    "OBJECT": ("objid", _objid), "REFERENC": ("url", str),
+    "INSTRUME": ("instruments", lambda v: {s.strip() for s in str(v).split(",") if s.strip()}),
+    "DATE-OBS": ("gps_time", _iso_to_gps), "DATE": ("gps_creation_time", _iso_to_gps),
+    "CREATOR": ("creator", str), "ORIGIN": ("origin", str), "RUNTIME": ("runtime", float),
+    "DISTMEAN": ("distmean", float), "DISTSTD": ("diststd", float), "LOGBCI": ("log_bci", float),
+    "LOGBSN": ("log_bsn", float), "VCSVERS": ("vcs_version", str), "VCSREV": ("vcs_revision", str),
+    "DATE-BLD": ("build_date", str),
+}  # fmt: skip
+
+
 def _parse_meta(header):
-    """Header -> metadata dict, with ligo.skymap's keys and conversions."""
+    """Header -> metadata dict, with ligo.skymap's keys and conversions (without importing it)."""
     meta = {}
-    try:
-        from ligo.skymap.io.fits import FITS_META_MAPPING
-    except ImportError:  # pragma: no cover - layout of ligo.skymap changed
-        FITS_META_MAPPING = ()
-    for key, fits_key, _, _, from_fits in FITS_META_MAPPING:
-        if fits_key in header and from_fits is not None and key not in meta:
+    for card, (key, convert) in _META_CARDS.items():
+        if card in header and key not in meta:
             try:
-                meta[key] = from_fits(header[fits_key])
+                meta[key] = convert(header[card])
             except Exception:  # a malformed optional card is not fatal
                 pass
     if "HISTORY" in header:

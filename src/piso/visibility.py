@@ -48,6 +48,7 @@ import numpy as np
 from astropy.coordinates import CIRS, SkyCoord, get_sun
 from astropy.time import Time, TimeDelta
 
+from ._config import fast_iers_table
 from .errors import PisoError
 
 __all__ = [
@@ -97,7 +98,11 @@ def _horizon(telescope, horizon):
 @contextmanager
 def _quiet_iers():
     """Silence astropy's "outside IERS table" warnings (see the module docstring:
-    the fallback costs at most ~14″ in hour angle, far below what scheduling needs)."""
+    the fallback costs at most ~14″ in hour angle, far below what scheduling needs).
+
+    Also installs the bundled IERS table from piso's binary copy on first use
+    (:func:`piso._config.fast_iers_table`: the same values, ~1 s sooner)."""
+    fast_iers_table()
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message=r".*IERS.*")
         warnings.filterwarnings("ignore", message=r".*polar motion.*")

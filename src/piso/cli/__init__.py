@@ -17,10 +17,32 @@ EXIT_BAD_INPUT = 2
 """Exit status for bad input (a file, column or value)."""
 
 
-def _tools():
-    from . import campaign, catalog, plan, plot, simulate
+#: The tools and their one-line help: ``piso --help`` shows these without importing any tool
+#: module (nor astropy); a tool's module is imported only when it runs. A new tool needs a line here.
+_TOOLS = {
+    "plan": "plan pointings for one event",
+    "plot": "plot a plan",
+    "catalog": "ingest a galaxy catalog into a store; describe a store",
+    "simulate": "simulate and localize BNS events with BAYESTAR",
+    "campaign": "PISO vs galaxy-ranked over simulated events",
+}
 
-    return {"plan": plan, "plot": plot, "catalog": catalog, "simulate": simulate, "campaign": campaign}
+
+def _tools(names=None):
+    """Tool modules by name (all, or those in ``names``)."""
+    import importlib
+
+    return {n: importlib.import_module(f"{__name__}.{n}") for n in (_TOOLS if names is None else names)}
+
+
+def _add_parsers(sub, argv):
+    """The tool named in ``argv`` gets its full parser, the others a stub with their one-line help."""
+    wanted = next((a for a in argv if not a.startswith("-")), None)
+    for name, module in _tools([wanted] if wanted in _TOOLS else []).items():
+        module.add_parser(sub)
+    for name, text in _TOOLS.items():
+        if name != wanted:
+            sub.add_parser(name, help=text, add_help=False)
 
 
 def _one_line_warnings(message, category, filename, lineno, file=None, line=None):
@@ -37,7 +59,7 @@ class _Parser(argparse.ArgumentParser):
 
 def main(argv=None):
     """Run the ``piso`` command line; returns the exit status."""
-    tools = _tools()
+    argv = list(sys.argv[1:] if argv is None else argv)
     parser = _Parser(
         prog="piso",
         description="Plan galaxy-targeted radio searches for gravitational-wave counterparts "
@@ -47,8 +69,7 @@ def main(argv=None):
     parser.add_argument("--version", action="version", version=f"piso {__version__}")
     sub = parser.add_subparsers(dest="tool", metavar="TOOL", parser_class=_Parser)
     sub.required = True
-    for name, module in tools.items():
-        module.add_parser(sub)
+    _add_parsers(sub, argv)
     args = parser.parse_args(argv)
     warnings.showwarning = _one_line_warnings
     logging.basicConfig(level=logging.INFO, format="piso: note: %(message)s", stream=sys.stderr,
