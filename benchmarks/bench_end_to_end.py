@@ -99,7 +99,8 @@ t = time.perf_counter()
 p = subprocess.run(sys.argv[2:], capture_output=True, text=True, env=json.loads(sys.argv[1]))
 wall = time.perf_counter() - t
 ru = resource.getrusage(resource.RUSAGE_CHILDREN)
-print(json.dumps({"wall_s": wall, "peak_mb": ru.ru_maxrss / 1024, "rc": p.returncode,
+print(json.dumps({"wall_s": wall, "cpu_s": ru.ru_utime + ru.ru_stime, "peak_mb": ru.ru_maxrss / 1024,
+                  "rc": p.returncode,
                   "stderr": p.stderr[-2000:], "stdout": p.stdout[-4000:]}))
 """
 
@@ -120,7 +121,7 @@ def ligo_read(skymap, env):
     if r["rc"]:
         return {"error": r["stderr"].strip().splitlines()[-1:]}
     call = float(r["stdout"].split()[0])
-    return {"wall_s": r["wall_s"], "call_s": call, "peak_mb": r["peak_mb"]}
+    return {"wall_s": r["wall_s"], "cpu_s": r["cpu_s"], "call_s": call, "peak_mb": r["peak_mb"]}
 
 
 def plan_summary(path):
@@ -143,7 +144,7 @@ def run_case(name, telescope, args, env, tmp):
            "--time", "7.5h", "-q", "-o", str(out), *args.extra]
     runs = [timed(cmd, env) for _ in range(args.repeat)]
     best = min(runs, key=lambda r: r["wall_s"])
-    row = {"case": name, "telescope": telescope, "wall_s": best["wall_s"],
+    row = {"case": name, "telescope": telescope, "wall_s": best["wall_s"], "cpu_s": best["cpu_s"],
            "walls_s": [r["wall_s"] for r in runs], "peak_mb": best["peak_mb"], "rc": best["rc"]}
     if best["rc"]:
         row["error"] = (best["stderr"].strip().splitlines() or ["?"])[-1]
@@ -225,9 +226,11 @@ def main(argv=None):
                 row = run_case(name, telescope, args, env, tmp)
                 rows.append(row)
                 m = maps[name]
-                print(f"{name:20s} {telescope:10s} {row['wall_s']:6.2f} s {row['peak_mb']:6.0f} MB "
+                print(f"{name:20s} {telescope:10s} {row['wall_s']:6.2f} s (cpu {row['cpu_s']:.2f} s) "
+                      f"{row['peak_mb']:6.0f} MB "
                       f"(runs {', '.join(f'{w:.2f}' for w in row['walls_s'])}) "
                       f"ligo.skymap {m.get('wall_s', float('nan')):.2f}/{m.get('call_s', float('nan')):.2f} s "
+                      f"(cpu {m.get('cpu_s', float('nan')):.2f}) "
                       f"ptg {row.get('n_pointings')} gal {row.get('n_galaxies')} p {row.get('probability')}"
                       f"{'  ERROR ' + row['error'] if row.get('error') else ''}", flush=True)
     meta["load_after"] = " ".join(os.getloadavg().__repr__().strip("()").split(", ")[:3])

@@ -176,24 +176,36 @@ class BeamSearch:
         return self._score_theta2(theta2, nb_ok, tau[nb], prob[nb], caps)
 
     def _score_theta2(self, theta2, nb_ok, tau_nb, p_nb, caps):
-        """Score from squared offsets (B,M,N) in arcmin^2 of each neighbour from each centre."""
-        inside = (theta2 <= self._cut2) & nb_ok[:, None, :]
-        resp = np.where(inside, self.beam.response_arcmin(np.sqrt(np.where(inside, theta2, 0))), 0)
+        """Score from squared offsets (B,M,N) in arcmin^2 of each neighbour from each centre.
+
+        The beam response and times are computed only for the pairs inside the cut
+        (a quarter or less of them), the rest are left at no probability, no time.
+        """
+        B, M, N = theta2.shape
+        inside = theta2 <= self._cut2
+        inside &= nb_ok[:, None, :]
+        fi = np.flatnonzero(inside)
+        bi, ni = fi // (M * N), fi % N
+        resp = self.beam.response_arcmin(np.sqrt(theta2.ravel()[fi]))
         with np.errstate(divide="ignore", invalid="ignore"):
-            t = whole_seconds(tau_nb[:, None, :] / (resp * resp))
-        ok = inside & (resp > 0) & (t <= caps[:, None, None])
-        weight = resp if self.objective != "rate-unweighted" else 1.0
-        pw = np.where(ok, p_nb[:, None, :] * weight, 0.0)
+            tt = whole_seconds(tau_nb[bi, ni] / (resp * resp))
+        good = (resp > 0) & (tt <= caps[bi])
+        fi, bi, ni, resp, tt = fi[good], bi[good], ni[good], resp[good], tt[good]
+        t = np.full(theta2.shape, np.inf)
+        t.ravel()[fi] = tt
+        pw = np.zeros(theta2.shape)
+        pw.ravel()[fi] = p_nb[bi, ni] * resp if self.objective != "rate-unweighted" else p_nb[bi, ni]
         if self.claim == "all":
-            tmax = np.max(np.where(ok, t, -np.inf), axis=-1)
+            tmax = np.max(np.where(np.isfinite(t), t, -np.inf), axis=-1)
             T = np.maximum(self.tmin, tmax)
             score = self._objective(pw.sum(-1), T)
             score = np.where(np.isfinite(tmax), score, -np.inf)
             return score, T, tmax
-        t = np.where(ok, t, np.inf)
-        order = np.argsort(t, axis=-1)
-        ts = np.take_along_axis(t, order, -1)
-        P = np.cumsum(np.take_along_axis(pw, order, -1), axis=-1)
+        # sort each centre's neighbours by time (whole seconds <= the cap: exact in float32)
+        order = np.argsort(t.astype(np.float32), axis=-1)
+        order += (np.arange(B * M, dtype=order.dtype) * N).reshape(B, M, 1)
+        ts = np.take(t.ravel(), order)
+        P = np.cumsum(np.take(pw.ravel(), order), axis=-1)
         T = np.maximum(self.tmin, ts)
         s = np.where(np.isfinite(ts), self._objective(P, T), -np.inf)
         k = np.argmax(s, axis=-1)[..., None]
@@ -244,7 +256,8 @@ class BeamSearch:
         ub = np.full(rows.size, -np.inf)
         if owner.size == 0:
             return ub
-        order = np.lexsort((t0, owner))
+        # = lexsort((t0, owner)), on one exact integer key (t0 are whole seconds)
+        order = np.argsort(owner.astype(np.int64) * (int(t0.max()) + 1) + t0.astype(np.int64), kind="stable")
         owner, t0, p = owner[order], t0[order], p[order]
         csum = np.cumsum(p)
         starts = np.searchsorted(owner, owner, side="left")
@@ -381,6 +394,66 @@ class BeamSearch:
                 ok[b, :len(live[i])] = True
             s, t, _ = self._score(centres[idx][:, None, :], nb, ok, np.full(idx.size, cap), vec, prob, tau)
             score[idx], T[idx] = s[:, 0], t[:, 0]
+        return score, T
+
+    def rescore_csr(self, centres, rows, csr, vec, prob, tau, alive, cap):
+        """:meth:`rescore` on neighbourhoods given as CSR rows, in flat arrays (no per-candidate loop).
+
+        Parameters
+        ----------
+        centres : array (B, 3)
+        rows : array of int (B,)
+            Rows of ``csr`` (the candidates' neighbourhoods).
+        csr : tuple (indptr, indices, sep_arcmin)
+        vec, prob, tau, alive, cap
+            As for :meth:`evaluate`.
+
+        Returns
+        -------
+        score, T : arrays (B,)
+            As :meth:`rescore` (``T`` is inf where nothing can be claimed).
+        """
+        indptr, indices, _ = csr
+        rows = np.asarray(rows, dtype=np.intp)
+        B = rows.size
+        score, T = np.full(B, -np.inf), np.full(B, np.inf)
+        counts = indptr[rows + 1] - indptr[rows]
+        if B == 0 or counts.sum() == 0:
+            return score, T
+        owner = np.repeat(np.arange(B), counts)
+        pos = np.repeat(indptr[rows] - np.cumsum(counts) + counts, counts) + np.arange(counts.sum())
+        g = indices[pos]
+        keep = alive[g]
+        owner, g = owner[keep], g[keep]
+        chord2 = np.maximum(2 - 2 * np.einsum("ik,ik->i", centres[owner], vec[g]), 0)
+        theta2 = chord2 * (1 + chord2 / 12) / _ARCMIN**2
+        inside = theta2 <= self._cut2
+        owner, g, theta2 = owner[inside], g[inside], theta2[inside]
+        resp = self.beam.response_arcmin(np.sqrt(theta2))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = whole_seconds(tau[g] / (resp * resp))
+        ok = (resp > 0) & (t <= cap)
+        owner, g, resp, t = owner[ok], g[ok], resp[ok], t[ok]
+        if owner.size == 0:
+            return score, T
+        pw = prob[g] * resp if self.objective != "rate-unweighted" else prob[g]
+        if self.claim == "all":
+            tmax = np.full(B, -np.inf)
+            np.maximum.at(tmax, owner, t)
+            P = np.bincount(owner, weights=pw, minlength=B)
+            has = np.isfinite(tmax)
+            T = np.where(has, np.maximum(self.tmin, tmax), np.inf)
+            return np.where(has, self._objective(P, T), -np.inf), T
+        order = np.argsort(owner.astype(np.int64) * (int(t.max()) + 1) + t.astype(np.int64), kind="stable")
+        owner, t, pw = owner[order], t[order], pw[order]
+        csum = np.cumsum(pw)
+        first = np.searchsorted(owner, owner, side="left")
+        P = csum - np.where(first > 0, csum[first - 1], 0.0)
+        s = self._objective(P, np.maximum(self.tmin, t))
+        np.maximum.at(score, owner, s)
+        at_max = np.flatnonzero(s == score[owner])
+        who, k = np.unique(owner[at_max], return_index=True)
+        T[who] = np.maximum(self.tmin, t[at_max[k]])
         return score, T
 
     def members(self, centre, neighbours, vec, prob, tau, alive, cap):

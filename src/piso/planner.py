@@ -60,7 +60,7 @@ def _neighbourhoods(search, seed_vec, vec):
     """CSR (indptr, indices, angle in arcmin) of galaxies within each seed's neighbourhood."""
     radius = chord_of_arcmin(search.neighbourhood_arcmin)
     pairs = cKDTree(seed_vec).sparse_distance_matrix(cKDTree(vec), radius, output_type="ndarray")
-    order = np.lexsort((pairs["j"], pairs["i"]))
+    order = np.argsort(pairs["i"].astype(np.int64) * len(vec) + pairs["j"])  # = lexsort((j, i)): pairs are unique
     i, j, chord = pairs["i"][order], pairs["j"][order], pairs["v"][order]
     indptr = np.searchsorted(i, np.arange(len(seed_vec) + 1))
     sep = 2 * np.rad2deg(np.arcsin(np.clip(chord / 2, 0, 1))) * 60
@@ -89,7 +89,7 @@ def _tau(problem, search):
     return search.exposure.on_axis_time_s(problem.distance_mpc)
 
 
-def plan_piso(problem, search: BeamSearch, budget_s):
+def plan_piso(problem, search: BeamSearch, budget_s, *, fast=True):
     """Greedy PISO selection.
 
     Parameters
@@ -98,6 +98,12 @@ def plan_piso(problem, search: BeamSearch, budget_s):
     search : BeamSearch
     budget_s : float
         Time on source available (the paper's :math:`T_\\mathrm{ToO}`), seconds.
+    fast : bool
+        Speed-ups (default): after a pick, re-score at their centre only the candidates
+        whose centre has a claimed galaxy inside the cut (the others' score there is
+        unchanged), and reuse the seeds and neighbourhoods of an earlier call on the same
+        problem. ``False`` re-scores every touched candidate and rebuilds everything (the
+        reference for the tests; the same plan).
 
     Returns
     -------
@@ -110,14 +116,21 @@ def plan_piso(problem, search: BeamSearch, budget_s):
     vec, prob = problem.vec, problem.prob
     tau = _tau(problem, search)
     alive = prob > 0
-    seeds = _seeds(problem, search)
-    csr = _neighbourhoods(search, vec[seeds], vec)
+    key = (search.cut_arcmin, search.neighbourhood_arcmin)
+    cached = problem.__dict__.get("_neighbourhoods") if fast else None
+    if cached is not None and cached[0] == key:
+        seeds, csr, gal_ptr, gal_seeds = cached[1]
+    else:
+        seeds = _seeds(problem, search)
+        csr = _neighbourhoods(search, vec[seeds], vec)
+        # reverse map: galaxy -> seeds whose neighbourhood holds it
+        rows = np.repeat(np.arange(seeds.size), np.diff(csr[0]))
+        by_gal = np.argsort(csr[1], kind="stable")
+        gal_ptr = np.searchsorted(csr[1][by_gal], np.arange(n + 1))
+        gal_seeds = rows[by_gal]
+        if fast:  # observe() plans the same problem again with a smaller budget
+            problem.__dict__["_neighbourhoods"] = (key, (seeds, csr, gal_ptr, gal_seeds))
     indptr, indices, _ = csr
-    # reverse map: galaxy -> seeds whose neighbourhood holds it
-    rows = np.repeat(np.arange(seeds.size), np.diff(indptr))
-    by_gal = np.argsort(indices, kind="stable")
-    gal_ptr = np.searchsorted(indices[by_gal], np.arange(n + 1))
-    gal_seeds = rows[by_gal]
 
     def neighbours(k):
         return indices[indptr[k]:indptr[k + 1]]
@@ -130,6 +143,7 @@ def plan_piso(problem, search: BeamSearch, budget_s):
     # top is taken; anything else that reaches the top is searched first.
     ub = search.upper_bounds(csr, prob, tau, alive, cap())
     version = np.zeros(seeds.size, np.int64)
+    at_centre = np.full(seeds.size, -np.inf)  # score at the current centre, as last computed
     tier = np.zeros(seeds.size, np.int8)
     score_of = np.full(seeds.size, -np.inf)
     T_of = np.full(seeds.size, np.nan)
@@ -147,7 +161,7 @@ def plan_piso(problem, search: BeamSearch, budget_s):
     def search_full(ks):
         ks = np.unique(np.asarray(ks, dtype=np.intp))
         s, T, c = search.evaluate(seeds[ks], [neighbours(k) for k in ks], vec, prob, tau, alive, cap())
-        score_of[ks], T_of[ks], centre[ks] = s, T, c
+        score_of[ks], T_of[ks], centre[ks], at_centre[ks] = s, T, c, s
         push(ks, s, 2)
 
     def estimate(ks, keep_old):
@@ -155,9 +169,28 @@ def plan_piso(problem, search: BeamSearch, budget_s):
         ks = np.unique(np.asarray(ks, dtype=np.intp))
         if ks.size == 0:
             return
-        s, T = search.rescore(centre[ks], [neighbours(k) for k in ks], vec, prob, tau, alive, cap())
-        T_of[ks] = T
+        if fast:
+            s, T = search.rescore_csr(centre[ks], ks, csr, vec, prob, tau, alive, cap())
+        else:
+            s, T = search.rescore(centre[ks], [neighbours(k) for k in ks], vec, prob, tau, alive, cap())
+        T_of[ks], at_centre[ks] = T, s
         push(ks, np.maximum(s, score_of[ks]) if keep_old else s, 1)
+
+    def estimate_touched(ks, claimed):
+        """:func:`estimate` (keep_old) of ``ks``, re-scoring only those with a claimed galaxy
+        inside the cut of their centre: for the others the score at the centre is unchanged
+        (the time-left cap is handled by the too-long pass), so the last one is reused."""
+        ks = np.unique(np.asarray(ks, dtype=np.intp))
+        if ks.size == 0:
+            return
+        cos_cut = np.cos(min(np.pi, search.cut_arcmin * (1 + 1e-6) * np.pi / (180 * 60)))
+        hit = np.zeros(ks.size, bool)
+        for start in range(0, ks.size, 4096):
+            part = slice(start, start + 4096)
+            hit[part] = (centre[ks[part]] @ vec[claimed].T >= cos_cut - 1e-12).any(axis=1)
+        estimate(ks[hit], keep_old=True)
+        rest = ks[~hit]
+        push(rest, np.maximum(at_centre[rest], score_of[rest]), 1)
 
     chosen = []
     batch = 64
@@ -197,7 +230,10 @@ def plan_piso(problem, search: BeamSearch, budget_s):
         # that no longer fit in the time left take the re-score with the time left as cap.
         touched = np.unique(np.concatenate(
             [gal_seeds[gal_ptr[g]:gal_ptr[g + 1]] for g in placed.members] + [[k]]))
-        estimate(touched[(tier[touched] > 0) | (touched == k)], keep_old=True)
+        if fast:
+            estimate_touched(touched[(tier[touched] > 0) | (touched == k)], placed.members)
+        else:
+            estimate(touched[(tier[touched] > 0) | (touched == k)], keep_old=True)
         too_long = np.flatnonzero((tier > 0) & (T_of > remaining))
         if remaining >= search.tmin:
             estimate(too_long, keep_old=False)
