@@ -606,13 +606,111 @@ class Localization:
 
 def _read_healpix_table(path):
     """Columns (float64/int64 1D arrays, upper-case names) and metadata of a sky-map file."""
-    from astropy.io import fits
-
     p = Path(path)
     if not p.exists():
         raise _read_error(path, "no such file")
     if not p.is_file():
         raise _read_error(path, "not a file")
+    fast = _read_flat_raw(path) if FLAT_FAST_PATH else None
+    if fast is not None:
+        columns, header = fast
+        is_moc = False
+    else:
+        columns, header, is_moc = _read_with_astropy(path)
+    return _check_table(path, columns, header, is_moc)
+
+
+#: Read large flat maps with :func:`_read_flat_raw` (False: always through astropy.io.fits).
+FLAT_FAST_PATH = True
+
+#: Smallest number of pixels read by the raw-buffer path (NSIDE 1024: 12.6 M).
+FLAT_FAST_MIN_PIXELS = 12 * 1024**2
+
+_FITS_BLOCK = 2880
+
+
+def _read_flat_raw(path):
+    """Columns and header of a flat HEALPix map read straight from the FITS bytes, or None.
+
+    For a plain layout only: a primary HDU without data, then a BINTABLE of float
+    columns (``D``/``E``, scalar or ``1024D``-style vectors) without scaling or nulls,
+    with at least :data:`FLAT_FAST_MIN_PIXELS` pixels. The rows are read into one numpy
+    record array in a single pass (gunzipped on the fly), which avoids astropy's
+    table machinery and copies (NSIDE 1024: ~4x faster). Anything else returns None
+    and the astropy reader is used; the values are the same either way.
+    """
+    import gzip
+    import re
+
+    from astropy.io import fits
+
+    try:
+        with open(path, "rb") as raw:
+            gz = raw.read(2) == b"\x1f\x8b"
+        f = gzip.open(path, "rb") if gz else open(path, "rb")
+        with f:
+            headers = []
+            for _ in range(2):
+                text = b""
+                while True:
+                    block = f.read(_FITS_BLOCK)
+                    if len(block) < _FITS_BLOCK:
+                        return None
+                    text += block
+                    if any(block[i:i + 8] == b"END     " for i in range(0, _FITS_BLOCK, 80)):
+                        break
+                headers.append(fits.Header.fromstring(text.decode("ascii")))
+            primary, header = headers
+            if primary.get("NAXIS", 0) != 0 or header.get("XTENSION") != "BINTABLE":
+                return None
+            if header.get("PCOUNT", 0) or str(header.get("ORDERING", "")).upper() == "NUNIQ":
+                return None
+            nrows, width, nfields = int(header["NAXIS2"]), int(header["NAXIS1"]), int(header["TFIELDS"])
+            names, formats, offsets, offset = [], [], [], 0
+            for k in range(1, nfields + 1):
+                m = re.fullmatch(r"\s*(\d*)([A-Z])\s*", str(header.get(f"TFORM{k}", "")))
+                if not m or any(f"{key}{k}" in header for key in ("TSCAL", "TZERO", "TNULL", "TDIM")):
+                    return None
+                repeat, code = int(m[1] or 1), m[2]
+                size = {"D": 8, "E": 4, "K": 8, "J": 4, "I": 2, "B": 1, "L": 1}.get(code)
+                if size is None:
+                    return None
+                if code in "DE":
+                    names.append(str(header.get(f"TTYPE{k}", f"col{k}")).strip())
+                    formats.append((f">f{size}", (repeat,)) if repeat > 1 else f">f{size}")
+                    offsets.append(offset)
+                offset += repeat * size
+            if offset != width:
+                return None
+            upper = {n.upper(): n for n in names}
+            if "PROBABILITY" in upper and "PROB" not in upper:
+                upper["PROB"] = upper.pop("PROBABILITY")
+            if "PROB" not in upper or "UNIQ" in upper:
+                return None
+            dtype = np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": width})
+            if nrows * int(np.prod(dtype[upper["PROB"]].shape)) < FLAT_FAST_MIN_PIXELS:
+                return None
+            rows = np.empty(nrows, dtype=dtype)
+            view = memoryview(rows.view(np.uint8).reshape(-1))
+            got = 0
+            while got < view.nbytes:
+                n = f.readinto(view[got:])
+                if not n:
+                    return None
+                got += n
+    except Exception:  # anything unusual: the astropy reader says what is wrong
+        return None
+    columns = {}
+    for key in ("PROB", "DISTMU", "DISTSIGMA", "DISTNORM"):
+        if key in upper:
+            columns[key] = rows[upper[key]].astype(np.float64).ravel()
+    return columns, header
+
+
+def _read_with_astropy(path):
+    """Columns, header and whether it is multi-order, read with astropy.io.fits."""
+    from astropy.io import fits
+
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
@@ -659,6 +757,11 @@ def _read_healpix_table(path):
         raise _read_error(path, "not enough memory to read the sky map") from None
     except Exception as exc:  # astropy raises OSError, TypeError, ... for non-FITS input
         raise _read_error(path, f"not a FITS file ({_one_line(exc)})") from None
+    return columns, header, is_moc
+
+
+def _check_table(path, columns, header, is_moc):
+    """Header checks and metadata common to both readers."""
 
     if str(header.get("COORDSYS", "C")).upper()[:1] not in ("C", "Q"):
         raise _read_error(path, f"sky map is in COORDSYS={header['COORDSYS']}, not equatorial (C)")

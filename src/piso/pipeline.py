@@ -176,17 +176,14 @@ def _read_galaxies(catalog, request, localization):
 
 def footprint_probability(localization, ra_deg, dec_deg, radius_arcmin):
     """2D probability of the sky map inside the union of the beams' cut-radius discs."""
-    import healpy as hp
+    from ._healpix import disc_pixel_centres
 
     if len(ra_deg) == 0:
         return 0.0
     order = int(np.clip(np.ceil(np.log2(58.6 * 60 * 8 / max(radius_arcmin, 1e-3))), 6, 29))
     nside = 2**order
-    vec = hp.ang2vec(np.asarray(ra_deg), np.asarray(dec_deg), lonlat=True)
-    radius = np.deg2rad(radius_arcmin / 60)
-    pix = np.unique(np.concatenate([hp.query_disc(nside, v, radius, nest=True) for v in vec]))
-    ra, dec = hp.pix2ang(nside, pix, nest=True, lonlat=True)
-    return float(np.sum(localization.sky_density(ra, dec)) * hp.nside2pixarea(nside))
+    _, ra, dec = disc_pixel_centres(nside, np.asarray(ra_deg), np.asarray(dec_deg), radius_arcmin / 60)
+    return float(np.sum(localization.sky_density(ra, dec)) * (4 * np.pi / (12 * nside * nside)))
 
 
 def _pointings(inputs, placed):

@@ -31,6 +31,11 @@ __all__ = ["Problem", "plan_piso", "plan_ranked", "METHODS"]
 
 METHODS = ("piso", "ranked")
 
+SEED_SPACING = 0.5
+"""Seed pixel side over the cut radius with the speed-ups on (0.5 without). 0.6 (one
+HEALPix order coarser for VLA S) is 2.5x faster in dense fields but lost up to 0.3 % of
+the probability covered on a clustered field, so it stays at 0.5."""
+
 
 @dataclass
 class Problem:
@@ -67,11 +72,14 @@ def _neighbourhoods(search, seed_vec, vec):
     return indptr, j.astype(np.intp), sep
 
 
-def _seeds(problem, search):
-    """One seed per small HEALPix pixel (side <= half the cut radius): its most probable galaxy."""
+def _seeds(problem, search, spacing=0.5):
+    """One seed per small HEALPix pixel (side <= ``spacing`` x the cut radius): its most probable galaxy.
+
+    With a side below the cut radius / sqrt(2) every point of a pixel is within the shift
+    radius of the pixel's seed, so every centre stays reachable."""
     import astropy_healpix as ah
 
-    side = 0.5 * max(search.cut_arcmin, 1e-3)
+    side = spacing * max(search.cut_arcmin, 1e-3)
     order_ = int(np.clip(np.ceil(np.log2(58.6 * 60 / side)), 0, 29))
     nside = 2**order_
     lon = np.arctan2(problem.vec[:, 1], problem.vec[:, 0])
@@ -101,9 +109,10 @@ def plan_piso(problem, search: BeamSearch, budget_s, *, fast=True):
     fast : bool
         Speed-ups (default): after a pick, re-score at their centre only the candidates
         whose centre has a claimed galaxy inside the cut (the others' score there is
-        unchanged), and reuse the seeds and neighbourhoods of an earlier call on the same
-        problem. ``False`` re-scores every touched candidate and rebuilds everything (the
-        reference for the tests; the same plan).
+        unchanged), reuse the seeds and neighbourhoods of an earlier call on the same
+        problem, and seed pixels of :data:`SEED_SPACING` x the cut radius. ``False``
+        re-scores every touched candidate, rebuilds everything and seeds at half the cut
+        radius (the reference for the tests).
 
     Returns
     -------
@@ -121,7 +130,7 @@ def plan_piso(problem, search: BeamSearch, budget_s, *, fast=True):
     if cached is not None and cached[0] == key:
         seeds, csr, gal_ptr, gal_seeds = cached[1]
     else:
-        seeds = _seeds(problem, search)
+        seeds = _seeds(problem, search, SEED_SPACING if fast else 0.5)
         csr = _neighbourhoods(search, vec[seeds], vec)
         # reverse map: galaxy -> seeds whose neighbourhood holds it
         rows = np.repeat(np.arange(seeds.size), np.diff(csr[0]))

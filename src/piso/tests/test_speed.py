@@ -1,0 +1,137 @@
+"""Speed-ups of issue 12 keep results: lazy imports, the IERS cache, HEALPix discs, the fast planner."""
+
+import json
+import os
+import subprocess
+import sys
+
+import astropy.units as u
+import numpy as np
+import pytest
+
+from piso._healpix import disc_pixel_centres
+from piso.beams import PolynomialBeam
+from piso.exposure import ExposureModel
+from piso.placement import BeamSearch
+from piso.planner import Problem, plan_piso
+
+VLA_S = PolynomialBeam.vla(3 * u.GHz)
+
+
+def _modules_after(code):
+    out = subprocess.run([sys.executable, "-c", f"{code}\nimport sys, json\nprint(json.dumps(sorted(sys.modules)))"],
+                         capture_output=True, text=True, check=True, env=dict(os.environ))
+    return set(json.loads(out.stdout.strip().splitlines()[-1]))
+
+
+def test_import_piso_and_help_import_no_astropy():
+    """``import piso`` and ``piso --help`` import neither astropy nor any tool module."""
+    mods = _modules_after("import piso")
+    assert not any(m.startswith("astropy") for m in mods)
+    mods = _modules_after("import contextlib, io\nfrom piso.cli import main\n"
+                          "with contextlib.redirect_stdout(io.StringIO()):\n"
+                          "    try: main(['--help'])\n"
+                          "    except SystemExit: pass")
+    assert not any(m.startswith(("astropy", "healpy", "scipy", "pyarrow")) for m in mods)
+    assert not any(m.startswith("piso.cli.") for m in mods)
+
+
+def test_iers_offline_settings_applied_when_astropy_loads():
+    out = subprocess.run([sys.executable, "-c", "import piso; from astropy.utils import iers; "
+                          "print(iers.conf.auto_download, iers.conf.auto_max_age)"],
+                         capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["False", "None"]
+
+
+def test_tool_stub_help_matches_the_tools():
+    """The one-line help shown by ``piso --help`` is each tool's own."""
+    import argparse
+
+    from piso.cli import _TOOLS, _tools
+
+    for name, module in _tools().items():
+        sub = argparse.ArgumentParser().add_subparsers()
+        module.add_parser(sub)
+        helps = {a.dest: a.help for a in sub._choices_actions}
+        assert helps[name] == _TOOLS[name]
+
+
+def test_iers_cache_gives_the_same_earth_orientation(tmp_path):
+    """UT1-UTC and polar motion from the cached table equal astropy's own parse of the files."""
+    code = ("import numpy as np, piso, json; from piso._config import fast_iers_table; fast_iers_table(); "
+            "from astropy.utils import iers; from astropy.time import Time; "
+            "t = Time('2019-03-01') + np.linspace(0, 3000, 40) * 86400.0 * __import__('astropy.units').units.s; "
+            "tab = iers.earth_orientation_table.get(); x, y = tab.pm_xy(t); "
+            "print(json.dumps([tab.ut1_utc(t).value.tolist(), x.value.tolist(), y.value.tolist()]))")
+    env = dict(os.environ, PISO_CACHE_DIR=str(tmp_path))
+    first = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True)
+    assert list(tmp_path.glob("iers-*.npz"))
+    second = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True)
+    plain = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                           env=dict(os.environ, PISO_CACHE_DIR=""))
+    a, b, c = (json.loads(p.stdout.strip().splitlines()[-1]) for p in (first, second, plain))
+    assert a == b == c
+
+
+@pytest.mark.parametrize("radius_arcmin", [2.0, 11.6, 57.1, 400.0])
+def test_disc_pixels_match_healpy(radius_arcmin):
+    hp = pytest.importorskip("healpy")
+    rng = np.random.default_rng(int(radius_arcmin * 10))
+    ra = rng.uniform(0, 360, 60)
+    dec = np.rad2deg(np.arcsin(rng.uniform(-1, 1, 60)))
+    dec[:3] = [90.0, -89.97, 0.0]
+    order = int(np.clip(np.ceil(np.log2(58.6 * 60 * 8 / radius_arcmin)), 6, 12))
+    nside = 2**order
+    vec = hp.ang2vec(ra, dec, lonlat=True)
+    expected = np.unique(np.concatenate([hp.query_disc(nside, v, np.deg2rad(radius_arcmin / 60)) for v in vec]))
+    pix, pra, pdec = disc_pixel_centres(nside, ra, dec, radius_arcmin / 60)
+    np.testing.assert_array_equal(pix, expected)
+    hra, hdec = hp.pix2ang(nside, pix, lonlat=True)
+    np.testing.assert_allclose(pdec, hdec, atol=1e-9)
+    np.testing.assert_allclose((pra - hra + 180) % 360 - 180, 0, atol=1e-9)
+
+
+def _clustered_problem(n, seed, radius_deg):
+    rng = np.random.default_rng(seed)
+    centres = rng.uniform([-radius_deg, -radius_deg], [radius_deg, radius_deg], (8, 2))
+    k = rng.integers(0, 8, n)
+    xy = centres[k] + rng.normal(0, radius_deg / 6, (n, 2))
+    ra, dec = 150 + xy[:, 0] / np.cos(np.radians(10)), 10 + xy[:, 1]
+    prob = rng.lognormal(0, 1, n)
+    return Problem.from_arrays(ra, dec, prob / prob.sum(), rng.uniform(20, 150, n))
+
+
+@pytest.mark.parametrize("n, radius_deg, budget_h", [(3000, 1.5, 3.0), (1500, 6.0, 7.5)])
+def test_fast_planner_covers_what_the_reference_does(n, radius_deg, budget_h):
+    """Speed-ups on (default) versus off: the probability covered agrees to 0.1 %."""
+    problem = _clustered_problem(n, n, radius_deg)
+    search = BeamSearch(VLA_S, ExposureModel(minimum=60 * u.s))
+    budget = budget_h * 3600
+    fast = plan_piso(problem, search, budget)
+    again = plan_piso(problem, search, budget)  # the cached neighbourhoods give the same plan
+    ref = plan_piso(problem, search, budget, fast=False)
+    covered = lambda beams: problem.prob[np.concatenate([b.members for b in beams])].sum()  # noqa: E731
+    assert covered(fast) == pytest.approx(covered(ref), rel=1e-3)
+    assert covered(again) == covered(fast)
+    assert sum(b.exposure_s for b in fast) <= budget
+
+
+def test_flat_raw_reader_equals_astropy_reader(skymaps, monkeypatch):
+    """The raw-buffer reader of flat maps gives the same cells, layers and metadata."""
+    import piso.localization as L
+
+    for name in ("GW170817_skymap.fits.gz", "S190425z_bayestar.fits.gz", "S200129m-3-Initial.fits.gz"):
+        path = skymaps / name
+        if not path.exists():
+            pytest.skip(f"missing {path}")
+        monkeypatch.setattr(L, "FLAT_FAST_MIN_PIXELS", 0)
+        assert L._read_flat_raw(path) is not None
+        fast = L.Localization.read(path)
+        monkeypatch.setattr(L, "FLAT_FAST_PATH", False)
+        ref = L.Localization.read(path)
+        monkeypatch.setattr(L, "FLAT_FAST_PATH", True)
+        for key in ("uniq", "probdensity", "distmu", "distsigma", "distnorm"):
+            a, b = getattr(fast, key), getattr(ref, key)
+            assert (a is None and b is None) or np.array_equal(a, b, equal_nan=True), key
+        assert fast.meta == ref.meta
+    assert L._read_flat_raw(skymaps / "S230518hbayestar.multiorder.fits") is None
