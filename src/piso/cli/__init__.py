@@ -17,22 +17,26 @@ EXIT_BAD_INPUT = 2
 """Exit status for bad input (a file, column or value)."""
 
 
-#: The tools and their one-line help: ``piso --help`` shows these without importing any tool
-#: module (nor astropy); a tool's module is imported only when it runs. A new tool needs a line here.
+#: The tools: name -> (module in piso.cli, one-line help). ``piso --help`` shows these without
+#: importing any tool module (nor astropy); a tool's module is imported only when it runs.
+#: A new tool needs a line here (test_speed checks the help against the module's own).
 _TOOLS = {
-    "plan": "plan pointings for one event",
-    "plot": "plot a plan",
-    "catalog": "ingest a galaxy catalog into a store; describe a store",
-    "simulate": "simulate and localize BNS events with BAYESTAR",
-    "campaign": "PISO vs galaxy-ranked over simulated events",
+    "plan": ("plan", "plan pointings for one event"),
+    "plot": ("plot", "plot a plan"),
+    "report": ("html_report", "HTML report of a plan"),
+    "catalog": ("catalog", "ingest a galaxy catalog into a store; describe a store"),
+    "simulate": ("simulate", "simulate and localize BNS events with BAYESTAR"),
+    "campaign": ("campaign", "PISO vs galaxy-ranked over simulated events"),
+    "alert": ("alert", "plan from an IGWN alert notice"),
+    "listen": ("listen", "plan IGWN alerts from GCN Kafka as they arrive"),
 }
 
 
 def _tools(names=None):
-    """Tool modules by name (all, or those in ``names``)."""
+    """Tool modules by tool name (all, or those in ``names``)."""
     import importlib
 
-    return {n: importlib.import_module(f"{__name__}.{n}") for n in (_TOOLS if names is None else names)}
+    return {n: importlib.import_module(f"{__name__}.{_TOOLS[n][0]}") for n in (_TOOLS if names is None else names)}
 
 
 def _add_parsers(sub, argv):
@@ -40,7 +44,7 @@ def _add_parsers(sub, argv):
     wanted = next((a for a in argv if not a.startswith("-")), None)
     for name, module in _tools([wanted] if wanted in _TOOLS else []).items():
         module.add_parser(sub)
-    for name, text in _TOOLS.items():
+    for name, (_, text) in _TOOLS.items():
         if name != wanted:
             sub.add_parser(name, help=text, add_help=False)
 

@@ -53,7 +53,7 @@ def test_tool_stub_help_matches_the_tools():
         sub = argparse.ArgumentParser().add_subparsers()
         module.add_parser(sub)
         helps = {a.dest: a.help for a in sub._choices_actions}
-        assert helps[name] == _TOOLS[name]
+        assert helps[name] == _TOOLS[name][1]
 
 
 def test_iers_cache_gives_the_same_earth_orientation(tmp_path):
