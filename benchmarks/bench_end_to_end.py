@@ -159,35 +159,48 @@ def gwemopt_note():
     return f"gwemopt skipped: no peers venv at {PEERS_PY} (see benchmarks/peers/)"
 
 
-def markdown(rows, maps, meta):
+def _target(case, telescope, lig):
+    base = 5.0 if (case in DENSE or telescope.startswith("MeerKAT")) else 3.0
+    return f"{base:.0f}" + (f"; {1.5 * lig['wall_s'] + 1:.1f}" if lig and "wall_s" in lig else "")
+
+
+def markdown(rows, maps, meta, before=None):
+    """The results as a Markdown table (with a ``before`` run's rows beside, if given)."""
+    prev = {(r["case"], r["telescope"]): r for r in (before or {}).get("rows", [])}
     lines = [f"# `piso plan` end to end ({meta['label']})", "",
-             f"{meta['when']}; load before/after: {meta['load_before']} / {meta['load_after']}; "
-             f"piso from `{meta['piso_path']}`; best of {meta['repeat']} (all runs listed).", "",
-             "| case | telescope | whole `piso plan` (s) | runs (s) | peak MB | ligo.skymap read: process / call (s) "
-             "| target (s) | pointings | galaxies | probability |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+             f"{meta['when']}; load average before/after the run: {meta['load_before']} / {meta['load_after']} "
+             f"(2 cores shared by 8 agents: wall times are inflated by the load, CPU times less so); "
+             f"piso from `{meta['piso_path']}`; best of {meta['repeat']}.",
+             "Target: whole process ≤ 3 s (dense and MeerKAT cases ≤ 5 s) and ≤ 1.5 × the ligo.skymap "
+             "process + 1 s. ligo.skymap: `read_sky_map(path, moc=True)`, whole process (import + read) / the "
+             "call alone.", ""]
+    head = "| case | telescope | wall s | CPU s | peak MB | ligo.skymap s (process / call) | target s | pointings | probability |"
+    if prev:
+        head += " before: wall s | before: CPU s | before: peak MB | before: probability |"
+    lines += [head, "|" + "---|" * (head.count("|") - 1)]
     for r in rows:
         m = maps.get(r["case"], {})
-        target = 5.0 if (r["case"] in DENSE or r["telescope"].startswith("MeerKAT")) else 3.0
-        if "wall_s" in m:
-            target = min(target, 1.5 * m["wall_s"] + 1.0) if False else target
-            lig = f"{m['wall_s']:.2f} / {m['call_s']:.2f}"
-            target_s = f"{target:.0f} and ≤ {1.5 * m['wall_s'] + 1:.2f}"
-        else:
-            lig, target_s = "-", f"{target:.0f}"
+        lig = f"{m['wall_s']:.2f} / {m['call_s']:.2f}" if "wall_s" in m else "-"
         if r.get("error"):
-            lines.append(f"| {r['case']} | {r['telescope']} | failed: {r['error'][:80]} | | | {lig} | {target_s} | | | |")
-            continue
-        prob = r.get("probability")
-        lines.append(f"| {r['case']} | {r['telescope']} | {r['wall_s']:.2f} | "
-                     f"{', '.join(f'{w:.2f}' for w in r['walls_s'])} | {r['peak_mb']:.0f} | {lig} | {target_s} | "
-                     f"{r.get('n_pointings', '')} | {r.get('n_galaxies', '')} | "
-                     f"{'' if prob is None else f'{prob:.4f}'} |")
+            cells = [r["case"], r["telescope"], f"failed: {r['error'][:80]}", "", "", lig, _target(r["case"], r["telescope"], m), "", ""]
+        else:
+            prob = r.get("probability")
+            cells = [r["case"], r["telescope"], f"{r['wall_s']:.2f}", f"{r.get('cpu_s', float('nan')):.2f}",
+                     f"{r['peak_mb']:.0f}", lig, _target(r["case"], r["telescope"], m), str(r.get("n_pointings", "")),
+                     "" if prob is None else f"{prob:.4f}"]
+        if prev:
+            p = prev.get((r["case"], r["telescope"]), {})
+            pp = p.get("probability")
+            cells += [f"{p['wall_s']:.2f}" if "wall_s" in p else "", f"{p['cpu_s']:.2f}" if "cpu_s" in p else "",
+                      f"{p['peak_mb']:.0f}" if "peak_mb" in p else "", "" if pp is None else f"{pp:.4f}"]
+        lines.append("| " + " | ".join(cells) + " |")
     if "help" in meta:
         h = meta["help"]
-        lines += ["", f"`piso --help`: {h['wall_s']:.2f} s (best of {len(h['walls_s'])}: "
-                      f"{', '.join(f'{w:.2f}' for w in h['walls_s'])}), target ≤ 0.5 s."]
-    lines += ["", meta["gwemopt"], ""]
+        lines += ["", f"`piso --help`: {h['wall_s']:.2f} s wall (runs {', '.join(f'{w:.2f}' for w in h['walls_s'])}), "
+                      "target ≤ 0.5 s" + (f"; before: {before['meta']['help']['wall_s']:.2f} s" if before else "") + "."]
+    lines += ["", meta["gwemopt"], "",
+              "Probabilities of different runs differ also because `--start auto` follows the clock; "
+              "the quality check (speed-ups on against off, same inputs) is `src/piso/tests/test_speed.py`.", ""]
     return "\n".join(lines)
 
 
@@ -201,8 +214,15 @@ def main(argv=None):
     parser.add_argument("--cache", default=str(Path(tempfile.gettempdir()) / "piso-bench-e2e"))
     parser.add_argument("--json", help="also write the rows as JSON here")
     parser.add_argument("--markdown", help="write the Markdown table here")
+    parser.add_argument("--before", help="JSON of an earlier run (--json) to show beside")
+    parser.add_argument("--render", help="only render this JSON (--json of a run) to --markdown")
     parser.add_argument("--extra", nargs=argparse.REMAINDER, default=[], help="more piso plan options")
     args = parser.parse_args(argv)
+    before = json.loads(Path(args.before).read_text()) if args.before else None
+    if args.render:
+        run = json.loads(Path(args.render).read_text())
+        Path(args.markdown).write_text(markdown(run["rows"], run["ligo_skymap"], run["meta"], before))
+        return
     Path(args.cache).mkdir(parents=True, exist_ok=True)
     env = dict(os.environ, PYTHONPATH=args.piso_path)
     meta = {"label": args.label, "piso_path": args.piso_path, "repeat": args.repeat,
@@ -238,7 +258,7 @@ def main(argv=None):
     if args.json:
         Path(args.json).write_text(json.dumps({"meta": meta, "rows": rows, "ligo_skymap": maps}, indent=1))
     if args.markdown:
-        Path(args.markdown).write_text(markdown(rows, maps, meta))
+        Path(args.markdown).write_text(markdown(rows, maps, meta, before))
 
 
 if __name__ == "__main__":
