@@ -257,7 +257,7 @@ class BeamSearch:
         if owner.size == 0:
             return ub
         # = lexsort((t0, owner)), on one exact integer key (t0 are whole seconds)
-        order = np.argsort(owner.astype(np.int64) * (int(t0.max()) + 1) + t0.astype(np.int64), kind="stable")
+        order = np.argsort(owner.astype(np.int64) * (int(t0.max()) + 1) + t0.astype(np.int64))  # ties: any order
         owner, t0, p = owner[order], t0[order], p[order]
         csum = np.cumsum(p)
         starts = np.searchsorted(owner, owner, side="left")
@@ -444,7 +444,7 @@ class BeamSearch:
             has = np.isfinite(tmax)
             T = np.where(has, np.maximum(self.tmin, tmax), np.inf)
             return np.where(has, self._objective(P, T), -np.inf), T
-        order = np.argsort(owner.astype(np.int64) * (int(t.max()) + 1) + t.astype(np.int64), kind="stable")
+        order = np.argsort(owner.astype(np.int64) * (int(t.max()) + 1) + t.astype(np.int64))  # ties: any order
         owner, t, pw = owner[order], t[order], pw[order]
         csum = np.cumsum(pw)
         first = np.searchsorted(owner, owner, side="left")
