@@ -47,9 +47,10 @@ CASES = {
     "S200105ae-1e5": (SKY / "S200105ae.fits.gz", 100_000),
     "S230518h-1e5": (SKY / "S230518hbayestar.multiorder.fits", 100_000),
     "S240422ed-1e5": (SKY / "S240422ed_bayestar.fits.gz", 100_000),
-    "MS181101ab-1e5": (SKY / "MS181101ab_bayestar.multiorder.fits", 100_000),
+    # 31 deg2 at 40 Mpc: 1e4 galaxies is already the density of the dense GW170817 case x 5
+    "MS181101ab-1e4": (SKY / "MS181101ab_bayestar.multiorder.fits", 10_000),
 }
-DENSE = {"GW170817-dense-1e4"}
+DENSE = {"GW170817-dense-1e4", "MS181101ab-1e4"}
 
 
 def write_glade_text(catalog, path):
@@ -141,7 +142,7 @@ def run_case(name, telescope, args, env, tmp):
     if out.exists():
         out.unlink()
     cmd = [PISO, "plan", str(skymap), "--catalog", cat, *TELESCOPES[telescope],
-           "--time", "7.5h", "-q", "-o", str(out), *args.extra]
+           "--time", "7.5h", "-q", "--force", "-o", str(out), *args.extra]
     runs = [timed(cmd, env) for _ in range(args.repeat)]
     best = min(runs, key=lambda r: r["wall_s"])
     row = {"case": name, "telescope": telescope, "wall_s": best["wall_s"], "cpu_s": best["cpu_s"],
