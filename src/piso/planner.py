@@ -187,8 +187,8 @@ def plan_piso(problem, search: BeamSearch, budget_s, *, fast=True):
 
     def estimate_touched(ks, claimed):
         """:func:`estimate` (keep_old) of ``ks``, re-scoring only those with a claimed galaxy
-        inside the cut of their centre: for the others the score at the centre is unchanged
-        (the time-left cap is handled by the too-long pass), so the last one is reused."""
+        inside the cut of their centre or a time above the time left: for the others the
+        score at the centre is unchanged, so the last one is reused."""
         ks = np.unique(np.asarray(ks, dtype=np.intp))
         if ks.size == 0:
             return
@@ -197,6 +197,7 @@ def plan_piso(problem, search: BeamSearch, budget_s, *, fast=True):
         for start in range(0, ks.size, 4096):
             part = slice(start, start + 4096)
             hit[part] = (centre[ks[part]] @ vec[claimed].T >= cos_cut - 1e-12).any(axis=1)
+        hit |= T_of[ks] > cap()  # the time left now cuts their claim: re-score those too
         estimate(ks[hit], keep_old=True)
         rest = ks[~hit]
         push(rest, np.maximum(at_centre[rest], score_of[rest]), 1)
