@@ -611,6 +611,15 @@ def _read_healpix_table(path):
         raise _read_error(path, "no such file")
     if not p.is_file():
         raise _read_error(path, "not a file")
+    from .fileio import check_fits  # truncation is told apart before the reader sees the file
+
+    try:
+        layout = check_fits(p)
+    except OSError as exc:
+        raise _read_error(path, f"cannot read ({_one_line(exc)})") from None
+    if layout["hdus"] == 1 and not layout["tables"] and not layout["primary_data"]:
+        raise _read_error(path, "truncated or corrupt FITS file, or not a sky map (no table after the "
+                                "primary header)")
     fast = _read_flat_raw(path) if FLAT_FAST_PATH else None
     if fast is not None:
         columns, header = fast
@@ -711,6 +720,7 @@ def _read_with_astropy(path):
     """Columns, header and whether it is multi-order, read with astropy.io.fits."""
     from astropy.io import fits
 
+    p = Path(path)
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")

@@ -20,7 +20,8 @@ from .placement import BeamSearch
 from .plan import Plan, Pointing
 from .planner import METHODS, Problem, plan_piso, plan_ranked
 
-__all__ = ["PlanRequest", "Inputs", "prepare", "run", "observe", "resolve_start", "make_plans",
+__all__ = ["PlanRequest", "Inputs", "prepare", "run", "observe", "resolve_start", "observable_probability",
+           "make_plans",
            "example_paths", "footprint_probability"]
 
 
@@ -52,14 +53,18 @@ class PlanRequest:
     """Power level at which the beam is cut (the paper: 10 %)."""
     time_budget: u.Quantity = 7.5 * u.h
     """Time on source available (the paper's T_ToO)."""
-    reference_time: u.Quantity = 240 * u.s
-    """Time that reaches the luminosity limit on axis at ``reference_distance``."""
+    reference_time: u.Quantity | None = None
+    """Time that reaches the luminosity limit on axis at ``reference_distance``; overrides the
+    luminosity limit. Default: from ``luminosity`` and the band's sensitivity (240 s on the VLA at S band)."""
     reference_distance: u.Quantity = 200 * u.Mpc
     """Distance at which ``reference_time`` reaches the limit."""
     luminosity: u.Quantity | None = None
-    """Limiting spectral luminosity; with ``snr``, derives the reference time from the band's sensitivity."""
+    """Limiting spectral luminosity at 3 GHz (default: the paper's, 3.83e27 erg/s/Hz); with ``snr``
+    and ``spectral_index`` it gives the reference time from the band's sensitivity."""
     snr: float = 4.0
     """Detection threshold (sigma) used with ``luminosity``."""
+    spectral_index: float = -0.7
+    """Afterglow spectral index alpha (S ∝ nu^alpha) scaling ``luminosity`` from 3 GHz to the band."""
     cap: u.Quantity | None = None
     """Longest time for one pointing (default: none beyond the budget)."""
     min_exposure: u.Quantity = 60 * u.s
@@ -111,16 +116,46 @@ def _beam(request, telescope):
 
 
 def _exposure(request, telescope):
+    """The time model: ``reference_time`` if given, else the luminosity limit through the band's
+    sensitivity (radiometer equation; :meth:`ExposureModel.for_band`)."""
     kwargs = dict(cap=request.cap, minimum=request.min_exposure)
-    if request.luminosity is not None:
-        band = telescope.band(request.band)
-        if band.rms_sqrt_time is None:
-            raise PisoError(f"--luminosity: no sensitivity is known for {telescope.name} band "
-                            f"{band.name}; give --ref-time and --ref-distance instead")
-        return ExposureModel.from_sensitivity(band.rms_sqrt_time, request.luminosity, request.snr,
-                                              reference_distance=request.reference_distance, **kwargs)
-    return ExposureModel(reference_time=request.reference_time,
-                         reference_distance=request.reference_distance, **kwargs)
+    if request.reference_time is not None:
+        return ExposureModel(reference_time=request.reference_time,
+                             reference_distance=request.reference_distance, **kwargs)
+    from .exposure import PAPER_LUMINOSITY
+
+    band = telescope.band(request.band)
+    if band.rms_sqrt_time is None:
+        raise PisoError(f"no sensitivity is known for {telescope.name} band {band.name} (no rms_sqrt_time "
+                        "in its profile); give --ref-time and --ref-distance")
+    lum = PAPER_LUMINOSITY if request.luminosity is None else request.luminosity
+    return ExposureModel.for_band(band, lum, request.snr, request.spectral_index,
+                                  reference_distance=request.reference_distance,
+                                  frequency=request.frequency, **kwargs)
+
+
+def _limit(inputs):
+    """How the reference time was set, with the source tag of the sensitivity used."""
+    from .exposure import PAPER_FREQUENCY, PAPER_LUMINOSITY, luminosity_at
+
+    r = inputs.request
+    if r.reference_time is not None:
+        return {"reference_time_from": "given (--ref-time)"}
+    band = inputs.telescope.band(r.band)
+    lum = PAPER_LUMINOSITY if r.luminosity is None else r.luminosity
+    freq = band.frequency if r.frequency is None else r.frequency
+    rms = band.rms(inputs.exposure.reference_time)
+    return {
+        "reference_time_from": "luminosity limit and band sensitivity",
+        "luminosity_erg_s_hz": float(lum.to_value(u.erg / u.s / u.Hz)),
+        "luminosity_frequency_ghz": float(PAPER_FREQUENCY.to_value(u.GHz)),
+        "spectral_index": float(r.spectral_index),
+        "luminosity_at_band_erg_s_hz": float(luminosity_at(freq, lum, r.spectral_index).to_value(u.erg / u.s / u.Hz)),
+        "snr": float(r.snr),
+        "rms_sqrt_time_ujy_s05": float(band.rms_sqrt_time.to_value(u.uJy * u.s**0.5)),
+        "rms_at_reference_time_ujy": float(rms.to_value(u.uJy)),
+        "sensitivity_source": band.sources.get("rms_sqrt_time", "untagged"),
+    }
 
 
 def prepare(request: PlanRequest) -> Inputs:
@@ -218,6 +253,7 @@ def _settings(inputs):
         "frequency_ghz": float(inputs.beam.frequency.to_value(u.GHz)),
         "reference_time_s": q(inputs.exposure.reference_time, u.s),
         "reference_distance_mpc": q(inputs.exposure.reference_distance, u.Mpc),
+        "limit": _limit(inputs),
         "cap_s": q(r.cap, u.s), "min_exposure_s": q(r.min_exposure, u.s),
         "objective": r.objective, "claim": r.claim,
         "shift_radius_arcmin": float(inputs.search.shift_arcmin),
@@ -225,7 +261,11 @@ def _settings(inputs):
 
 
 def run(inputs: Inputs, method="piso", *, problem=None, budget_s=None) -> Plan:
-    """Make one plan (``piso`` or ``ranked``) from prepared inputs.
+    """Make one plan (``piso``, ``ranked`` or ``ranked-slowest``) from prepared inputs.
+
+    ``ranked`` is the paper's galaxy-ranked baseline: beams on galaxies in decreasing
+    probability, each with its central galaxy's time ("integration time not optimized");
+    ``ranked-slowest`` gives each beam the time of the slowest galaxy it can reach.
 
     ``problem`` (default: all galaxies of the region) and ``budget_s`` (default:
     the request's time) let :func:`observe` plan on the observable galaxies with
@@ -236,7 +276,8 @@ def run(inputs: Inputs, method="piso", *, problem=None, budget_s=None) -> Plan:
     t0 = time.perf_counter()
     if budget_s is None:
         budget_s = float(u.Quantity(inputs.request.time_budget).to_value(u.s))
-    select = plan_piso if method == "piso" else plan_ranked
+    select = {"piso": plan_piso, "ranked": lambda *a: plan_ranked(*a, exposure="central"),
+              "ranked-slowest": lambda *a: plan_ranked(*a, exposure="slowest")}[method]
     sub = inputs.problem if problem is None else problem
     placed = select(sub, inputs.search, budget_s)
     if problem is not None:  # members index the sub-problem: map them to the region's rows
@@ -282,34 +323,92 @@ def run(inputs: Inputs, method="piso", *, problem=None, budget_s=None) -> Plan:
     return Plan(pointings=pointings, summary=summary)
 
 
+AUTO_SHARE = 0.95
+"""``--start auto`` takes the earliest start within this share of the best."""
+AUTO_STEP_S = 900.0
+"""Step of the ``--start auto`` search over the next 24 h."""
+
+
+def observable_probability(inputs, offsets_s, now, *, per_galaxy=False, weighted=False):
+    """Probability of the region observable in a block starting ``offsets_s`` after ``now``.
+
+    A galaxy counts when it is above the elevation limit (and inside the declination
+    limits) for at least its own on-axis time (at least the shortest scan) within the
+    block: its first window in the block, from the hour angle at ``now`` advanced at the
+    sidereal rate. The Sun is not considered here (:func:`observe` removes what is too
+    close to it). Vectorised over galaxies and starts. ``weighted``: each galaxy counts with
+    the share of the block it is up (probability x time, what a block can spend on it).
+    """
+    from .visibility import SIDEREAL_DAY, SIDEREAL_RATE, _cos_h0, _horizon, hour_angle
+
+    tel, pr, cat = inputs.telescope, inputs.problem, inputs.catalog
+    ra, dec = cat.ra_deg[pr.index], cat.dec_deg[pr.index]
+    block = float(u.Quantity(inputs.request.time_budget).to_value(u.s))
+    need = np.maximum(inputs.exposure.on_axis_time_s(pr.distance_mpc), inputs.exposure.minimum_s)
+    ha0, dec_app = hour_angle(tel, ra, dec, now)
+    c = _cos_h0(tel.location.lat.deg, dec_app, _horizon(tel, None))
+    h0 = np.degrees(np.arccos(np.clip(c, -1.0, 1.0)))
+    inside = np.ones(ra.size, bool)
+    for lim, op in ((getattr(tel, "dec_min", None), np.greater_equal), (getattr(tel, "dec_max", None), np.less_equal)):
+        if lim is not None:
+            inside &= op(dec, u.Quantity(lim, u.deg).to_value(u.deg))
+    length = np.where(c <= -1, np.inf, np.where(c >= 1, 0.0, 2 * h0 / SIDEREAL_RATE))
+    rise = ((-h0 - ha0) % 360.0) / SIDEREAL_RATE  # next rise after now
+    offsets = np.atleast_1d(np.asarray(offsets_s, float))
+    if per_galaxy:  # the longest stretch each galaxy is up in the block starting at offsets[0]
+        a = offsets[0]
+        best = np.zeros(ra.size)
+        for k in (-1, 0, 1):
+            r = rise + k * SIDEREAL_DAY
+            best = np.maximum(best, np.minimum(a + block, r + length) - np.maximum(a, r))
+        return np.where(np.isinf(length), block, np.where(inside, best, 0.0)), need
+    out = np.empty(offsets.size)
+    prob = np.where(inside, pr.prob, 0.0)
+    for i in range(0, offsets.size, 16):
+        a = offsets[i:i + 16, None]
+        best = np.zeros((a.shape[0], ra.size))
+        for k in (-1, 0, 1):
+            r = rise + k * SIDEREAL_DAY
+            best = np.maximum(best, np.minimum(a + block, r + length) - np.maximum(a, r))
+        best = np.where(np.isinf(length), block, best)
+        ok = best >= need
+        out[i:i + 16] = (ok * np.minimum(best, block) / block if weighted else ok) @ prob
+    return out
+
+
 def resolve_start(text, inputs):
     """The block's start time from ``now``, ``auto`` or an ISO/astropy time string.
 
-    ``auto`` is now if at least half of the region's galaxy probability is up
-    now, else the next time it is (:func:`piso.visibility.next_time_up`).
+    ``auto``: the earliest start in the next 24 h (steps of 15 min) from which the
+    probability observable in the block, each galaxy weighted by the share of the block it
+    is up (:func:`observable_probability` with ``weighted``), is at least ``AUTO_SHARE``
+    (95 %) of the most any start gives (an afterglow fades: a start a day
+    later for 2 % more is not worth it); a warning if nothing can be observed in the next day.
     """
-    from astropy.time import Time
-
-    from .visibility import next_time_up
+    from astropy.time import Time, TimeDelta
 
     if text is None or str(text).lower() in ("now", "auto"):
         now = Time.now()
         if text is None or str(text).lower() == "now":
             return now, "now"
-        pr = inputs.problem
-        cat = inputs.catalog
-        ra, dec = cat.ra_deg[pr.index], cat.dec_deg[pr.index]
-        try:
-            start = next_time_up(inputs.telescope, ra, dec, pr.prob, now, min_fraction=0.5)
-        except PisoError as exc:
+        offsets = np.arange(0.0, 86400.0, AUTO_STEP_S)
+        p = observable_probability(inputs, offsets, now, weighted=True)
+        best = int(np.flatnonzero(p >= AUTO_SHARE * p.max())[0])  # the earliest start near the best
+        if p.max() <= 0:
             import warnings
 
             from .errors import PisoWarning
 
-            warnings.warn(f"{exc}; the block starts now", PisoWarning, stacklevel=2)
-            return now, "now (the region is never up)"
-        return (now, "now (the region is up)") if start - now < 1 * u.min else (
-            start, "the next time half of the region's probability is up")
+            warnings.warn("the region is never observable in the next 24 h (no galaxy is up for its time); "
+                          "the block starts now",
+                          PisoWarning, stacklevel=2)
+            return now, "now (the region is never observable in the next 24 h)"
+        if best == 0:
+            return now, (f"now: probability x share of the block up {p[0]:.4f} "
+                         f"(at most {p.max():.4f} from any start in the next 24 h)")
+        start = now + TimeDelta(offsets[best], format="sec")
+        return start, (f"auto: probability x share of the block up {p[best]:.4f} from then, "
+                       f"{p[0]:.4f} from now")
     try:
         return Time(str(text), scale="utc"), "given"
     except ValueError:
@@ -317,14 +416,17 @@ def resolve_start(text, inputs):
 
 
 def observe(inputs: Inputs, method, settings, *, iterations=4) -> Plan:
-    """Plan and schedule one block: only observable galaxies, slews inside the budget if asked.
+    """Plan and schedule one block: only observable galaxies, overheads inside the budget.
 
-    Galaxies that cannot be observed at all in the block (declination limit,
-    never above the elevation limit, Sun) are removed first. Then the plan is
-    made, ordered and timed (:func:`piso.schedule.schedule_plan`); when slews
-    count in the budget, the selection budget is reduced by the slew and idle
-    time of the last schedule and the plan made again, keeping the schedule
-    that covers the most probability.
+    Galaxies that cannot be observed at all in the block (declination limit, never
+    above the elevation limit, Sun) are removed first. Then the plan is made and
+    scheduled (:func:`piso.schedule.schedule_plan`: order, calibrators, timing, and a
+    cut of whole pointings by value when the block overruns). When overheads count in
+    the budget the selection is made again with the block minus the overheads of the
+    last schedule (slews, waits, calibrators, set-up), at most ``iterations`` times,
+    while that covers more probability and something was cut (the selection budget
+    only decreases, so the loop ends); every round is reported in
+    ``summary["replan_iterations"]``.
     """
     from astropy.time import TimeDelta
 
@@ -335,32 +437,39 @@ def observe(inputs: Inputs, method, settings, *, iterations=4) -> Plan:
     ra, dec = cat.ra_deg[pr.index], cat.dec_deg[pr.index]
     ok = observable_mask(inputs.telescope, ra, dec, settings.start, settings.start + TimeDelta(block, format="sec"),
                          min_duration=inputs.exposure.minimum_s)
-    sub = Problem(index=pr.index[ok], vec=pr.vec[ok], prob=pr.prob[ok], distance_mpc=pr.distance_mpc[ok])
+    # a galaxy up for less than its own on-axis time in the block cannot be reached there
+    window, need = observable_probability(inputs, [0.0], settings.start, per_galaxy=True)
+    ok &= window >= need
+    sub = Problem(index=pr.index[ok], vec=pr.vec[ok], prob=pr.prob[ok], distance_mpc=pr.distance_mpc[ok],
+                  window_s=window[ok])
     unobservable = {"n_galaxies": int(np.count_nonzero(~ok)), "probability": float(pr.prob[~ok].sum())}
-    best, budget = None, block
-    for _ in range(iterations):
+    best, budget, rounds = None, block, []
+    for _ in range(max(1, iterations)):
         plan = run(inputs, method, problem=sub, budget_s=budget)
-        sched = schedule_plan(plan, inputs.telescope, settings, budget_s=block, keep_order=method == "ranked")
-        sched.summary["unobservable_galaxies"] = unobservable
-        if best is None or sched.summary["scheduled_probability"] > best.summary["scheduled_probability"]:
-            best = sched
-        overhead = (sched.summary["total_slew_s"] * settings.slew_in_budget + sched.summary.get("idle_s", 0.0)
-                    + sched.summary.get("total_calibrator_s", 0.0) + sched.summary.get("setup_s", 0.0))
-        cut = sum(v for k, v in sched.summary.get("left_out", {}).items() if k.startswith(("budget", "sets")))
-        new_budget = block - overhead
-        if not cut or new_budget >= budget or new_budget < inputs.exposure.minimum_s:
+        sched = schedule_plan(plan, inputs.telescope, settings, budget_s=block,
+                              keep_order=method.startswith("ranked"))
+        s = sched.summary
+        rounds.append({"selection_budget_s": float(budget), "n_selected": len(plan.pointings),
+                       "n_pointings": s["n_pointings"], "probability": s["probability"],
+                       "n_cut": len(s.get("left_out_pointings", []))})
+        if best is not None and s["probability"] <= best.summary["probability"]:
+            break  # a smaller selection did no better: the first best stands
+        best = sched
+        overhead = (s["total_slew_s"] * settings.slew_in_budget + s.get("idle_s", 0.0)
+                    + s.get("total_calibrator_s", 0.0) + s.get("setup_s", 0.0))
+        new_budget = float(np.floor(block - overhead))
+        if not s.get("left_out_pointings") or abs(new_budget - budget) < inputs.exposure.minimum_s \
+                or new_budget < inputs.exposure.minimum_s:
             break
         budget = new_budget
     s = best.summary
-    pts = [p for p in best.pointings if p.extra.get("kind", "target") == "target"]
-    s["probability"] = float(sum(p.probability for p in pts))
-    s["n_pointings"] = len(pts)
-    s["n_galaxies"] = int(sum(p.n_galaxies for p in pts))
-    s["time_used_s"] = float(sum(p.exposure_s for p in pts))
+    s["unobservable_galaxies"] = unobservable
+    s["replan_iterations"] = rounds
+    s["region_probability_up"] = float(pr.prob[ok].sum())
     s["footprint_probability_2d"] = footprint_probability(
-        inputs.localization, [p.ra_deg for p in pts], [p.dec_deg for p in pts],
+        inputs.localization, [p.ra_deg for p in best.pointings], [p.dec_deg for p in best.pointings],
         float(inputs.beam.cut_radius_arcmin))
-    return best
+    return best.recount()
 
 
 def make_plans(request: PlanRequest, methods=("piso",)):

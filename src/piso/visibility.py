@@ -510,7 +510,11 @@ def observable_mask(telescope, ra_deg, dec_deg, start, end, horizon=None, min_du
     if ok.any():
         sep = _sun_separation_at(ra[ok], dec[ok], start, w0[ok], span)
         ok[ok] = sep >= sun_min
-    return ok & (w1 - w0 >= _seconds(min_duration, "min_duration"))
+    if isinstance(min_duration, u.Quantity):
+        need = min_duration.to_value(u.s) if min_duration.unit.physical_type == "time" else _seconds(min_duration, "min_duration")
+    else:
+        need = np.asarray(min_duration, float)  # seconds, one for all or one per target
+    return ok & (w1 - w0 >= need)
 
 
 # ----------------------------------------------------------------------------

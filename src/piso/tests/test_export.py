@@ -15,6 +15,8 @@ from astropy.table import Table
 from hypothesis import given, settings, strategies as st
 
 from piso.errors import PisoError
+from piso.slew import great_circle_deg
+from piso.telescopes import get_telescope
 from piso.export import FORMATS, atca, atca_mosaic, example_schedule, export_schedule, meerkat, tables, vla
 
 EXAMPLES = Path(__file__).resolve().parents[4] / "shared" / "reference" / "telescopes" / "examples"
@@ -161,8 +163,11 @@ def test_astrokat_keys_match_the_example():
 def test_astrokat_durations_and_cadence():
     sched = example_schedule("meerkat")
     doc = yaml.safe_load(meerkat.render_obsfile(sched))
-    # Total = first slew + first start to last stop; equals exposures + slews here.
-    assert doc["durations"]["obs_duration"] == math.ceil(sum(sched["exposure_s"]) + sum(sched["slew_s"]))
+    # Total = first slew + first start to last stop (exposures + slews here), and astrokat's margin:
+    # its 45 s first slew, 3 s initialisation and per-scan slew overheads.
+    margin = meerkat.astrokat_margin(sched)
+    assert margin >= 45 + 3 + 4 * len(sched)
+    assert doc["durations"]["obs_duration"] == math.ceil(sum(sched["exposure_s"]) + sum(sched["slew_s"]) + margin)
     lines = [parse_target_line(t) for t in doc["observation_loop"][0]["target_list"]]
     assert len(lines) == len(sched) and "cadence" not in "".join(map(str, lines))
     sched.meta["cadence_s"] = 1200
@@ -177,7 +182,7 @@ def test_astrokat_durations_and_cadence():
 def test_astrokat_target_lines_and_catalogue_round_trip(rows):
     sched = make_schedule([r[:2] for r in rows], [r[2] for r in rows], [r[3] for r in rows], "meerkat", "L")
     doc = yaml.safe_load(meerkat.render_obsfile(sched))
-    tags = {"target": "target", "phase": "gaincal", "flux": "fluxcal", "bandpass": "bpcal"}
+    tags = {"target": "target", "phase": "gaincal", "flux": "bpcal fluxcal delaycal", "bandpass": "bpcal delaycal"}
     lines = doc["observation_loop"][0]["target_list"]
     assert len(lines) == len(sched)
     for line, (ra, dec, kind, t) in zip(lines, rows):
@@ -193,7 +198,7 @@ def test_astrokat_target_lines_and_catalogue_round_trip(rows):
     n_targets = 0
     for line, (ra, dec, kind, _) in zip(catalogue, rows):
         name, tag, ra_text, dec_text = (f.strip() for f in line.split(","))
-        assert tag.split() == ["radec", tags[kind]]
+        assert tag.split() == ["radec"] + tags[kind].split()
         assert max(coord_error_arcsec(ra_text, dec_text, ra, dec)) <= TOL_ARCSEC
         n_targets += kind == "target"
     assert sum(ln.split(",")[1].split()[1] == "target" for ln in catalogue) == n_targets
@@ -241,7 +246,7 @@ def replay(blocks):
     state, scans = {}, []
     for i, block in enumerate(blocks):
         for key, value in block:
-            if i > 0:
+            if i > 0 and key not in atca.ALWAYS:
                 assert state[key] != value, f"block {i} repeats unchanged {key}"
             state[key] = value
         scans.append(dict(state))
@@ -283,7 +288,7 @@ def test_sch_replay_reconstructs_every_scan(rows):
 
 
 def test_sch_needs_a_frequency():
-    sched = make_schedule([(10, -30)], telescope="atca", band="3mm")
+    sched = make_schedule([(10, -30)], telescope="atca", band="20cm")
     with pytest.raises(PisoError, match="frequency"):
         atca.render(sched)
     sched.meta["frequency_mhz"] = [5500, 9000]
@@ -316,14 +321,24 @@ def test_mos_offsets_reconstruct_targets(rows):
     sched = make_schedule([r[:2] for r in rows], kinds, [r[3] for r in rows], "atca", "16cm")
     (ra0, dec0), mos = parse_mos(atca_mosaic.render(sched))
     targets = [(r[0], r[1], r[3]) for r, k in zip(rows, kinds) if k == "target"]
+    after_cal = [i == 0 or kinds[i - 1] != "target" for i, k in enumerate(kinds) if k == "target"]
     assert len(mos) == len(targets)
-    for (dra, ddec, n, name), (ra, dec, t) in zip(mos, targets):
+    model = get_telescope("atca").slew_model()
+    prev = None
+    for i, ((dra, ddec, n, name), (ra, dec, t)) in enumerate(zip(mos, targets)):
         # A coordinate offset: RA = RA_ref + d(RA), no cos(dec).
         assert abs(((ra0 + dra) - ra + 180) % 360 - 180) * 3600 <= TOL_ARCSEC
         assert abs(dec0 + ddec - dec) * 3600 <= TOL_ARCSEC
-        assert n == max(1, math.ceil(t / 10 - 1e-9))
-        assert 1 <= len(name) <= 9
+        # cycles cover the time on source and the drive from the previous field (no times here:
+        # the separation on both axes, ATCA rates and acceleration)
+        # (after a calibrator scan: the plan's slew from it, none in this schedule)
+        sep = 0.0 if after_cal[i] else great_circle_deg(prev[0], prev[1], ra, dec)
+        drive = 0.0 if after_cal[i] else model.move_time(sep, sep)
+        assert n == max(1, math.ceil((t + drive) / 10 - 1e-9))
+        assert 1 <= len(name) <= 9 and name.endswith(f"_{i + 1}")  # NAME_n, as MIRIAD uvsplit wants
+        prev = (ra, dec)
     assert len({m[3] for m in mos}) == len(mos)
+    assert len({m[3].rsplit("_", 1)[0] for m in mos}) == 1
     assert mos[0][:2] == (0.0, 0.0)
 
 
@@ -332,7 +347,8 @@ def test_mos_wraps_ra_across_zero_and_uses_cycle_time():
     sched["exposure_s"] = [600, 601]
     _, mos = parse_mos(atca_mosaic.render(sched))
     assert mos[1][0] == pytest.approx(0.02, abs=1e-6)
-    assert [m[2] for m in mos] == [30, 31]
+    drive = get_telescope("atca").slew_model().move_time(0.02 * np.cos(np.radians(10)), 0.02 * np.cos(np.radians(10)))
+    assert [m[2] for m in mos] == [30, math.ceil((601 + drive) / 20)]
 
 
 @pytest.mark.parametrize("name", ["S250101A.mos", "plan.MOS", "plan.txt", "plan"])
@@ -468,3 +484,47 @@ def test_unscheduled_plan_exports_everywhere(tmp_path):
     doc = yaml.safe_load((tmp_path / "b.yaml").read_text())
     assert doc["observation_loop"][0]["LST"] == "0-23.99"
     assert "start_time" not in doc["durations"]
+
+
+# --- one run, distinct outputs; event names -------------------------------------------------------
+
+@pytest.mark.parametrize("argv", [
+    ["--export", "meerkat-astrokat", "x.yaml", "--export", "csv", "x.csv"],  # the katpoint CSV is x.csv
+    ["--export", "csv", "a.csv", "--export", "json", "a.csv"],
+    ["--export", "atca-mosaic", "m.mos", "--export", "atca-sched", "m.sch"],  # the mosaic's .sch
+    ["-o", "p.ecsv", "--export", "ecsv", "p.ecsv"],
+])
+def test_outputs_on_one_path_are_refused_before_anything_runs(tmp_path, monkeypatch, capsys, argv):
+    from piso.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    assert main(["plan", "--example", *argv]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("piso: error: ") and "would both write" in err and len(err.strip().splitlines()) == 1
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("name,objid,want", [
+    ("S230518hbayestar.multiorder.fits", "G407378", "S230518h"),
+    ("MS181101ab_bayestar.multiorder.fits", "", "MS181101ab"),
+    ("S190425z_2_LALInference.fits.gz", "", "S190425z"),
+    ("S200129m-3-Initial.fits.gz", "", "S200129m"),
+    ("GW170817_skymap.fits.gz", "", "GW170817"),
+    ("bayestar.fits.gz", "S240422ed", "S240422ed"),
+    ("bayestar.fits.gz", "G407378", "G407378"),
+    ("my_map.fits", "", "my_map"),
+])
+def test_event_name_is_the_superevent(name, objid, want):
+    from piso.export import event_name
+
+    assert event_name(name, {"objid": objid}) == want
+
+
+def test_ranked_plan_targets_get_their_own_names():
+    from piso.export import distinct_names, render_schedule
+
+    sched = example_schedule("vla")
+    sched.meta["method"] = "ranked"
+    text = render_schedule(sched, "csv", Path("r.csv"))[Path("r.csv")]
+    assert "R001" in text and "P001" not in text and "J1311-2216" in text
+    assert list(distinct_names(example_schedule("vla"))["name"])[2] == "R001"
