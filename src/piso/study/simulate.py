@@ -285,8 +285,8 @@ def _settings_record(out, settings, log):
         _atomic_write(meta, json.dumps(doc, indent=1) + "\n")
 
 
-def prepare_simulation(outdir, settings: SimulationSettings, log=print):
-    """Steps 1-4 (each skipped if done and intact); returns the truth rows."""
+def _locked_folder(outdir, settings):
+    """Check the settings, make the output folder and hold its lock (a context manager)."""
     from ..fileio import lock
 
     check_settings(settings)
@@ -294,7 +294,13 @@ def prepare_simulation(outdir, settings: SimulationSettings, log=print):
     if out.exists() and not out.is_dir():
         raise PisoError(f"-o {out}: exists and is not a folder")
     out.mkdir(parents=True, exist_ok=True)
-    with lock(out / ".lock", "simulate"):
+    return out, lock(out / ".lock", "simulate")
+
+
+def prepare_simulation(outdir, settings: SimulationSettings, log=print):
+    """Steps 1-4 (each skipped if done and intact); returns the truth rows."""
+    out, held = _locked_folder(outdir, settings)
+    with held:
         return _prepare(out, settings, log)
 
 
@@ -453,15 +459,9 @@ def simulate(outdir, settings: SimulationSettings, *, scheduler=None, workers=1,
     """
     from ._dask import dask_client, progress_iter
 
-    from ..fileio import lock
-
     t0 = time.perf_counter()
-    check_settings(settings)
-    out = Path(outdir)
-    if out.exists() and not out.is_dir():
-        raise PisoError(f"-o {out}: exists and is not a folder")
-    out.mkdir(parents=True, exist_ok=True)
-    with lock(out / ".lock", "simulate"):
+    out, held = _locked_folder(outdir, settings)
+    with held:
         truth = _prepare(out, settings, log)
         products = _Products(out)
         todo = pending_events(outdir)
