@@ -285,6 +285,8 @@ def run(inputs: Inputs, method="piso", *, problem=None, budget_s=None) -> Plan:
         for b in placed:
             b.members = lookup[b.members]
     wall = time.perf_counter() - t0
+    from .export import event_name
+
     pointings = _pointings(inputs, placed)
     loc, probs, r = inputs.localization, inputs.probabilities, inputs.request
     mean, std = loc.distance_summary() if loc.is_3d else (np.nan * u.Mpc, np.nan * u.Mpc)
@@ -299,7 +301,7 @@ def run(inputs: Inputs, method="piso", *, problem=None, budget_s=None) -> Plan:
         "telescope": inputs.telescope.name,
         "band": r.band,
         "skymap": str(r.skymap),
-        "event": str(loc.meta.get("objid", "") or Path(str(r.skymap)).name),
+        "event": event_name(r.skymap, loc.meta),
         "catalog": str(getattr(inputs.catalog, "source", "") or r.catalog),
         "catalog_name": getattr(inputs.catalog, "name", ""),
         "footprint_probability_2d": footprint_probability(
