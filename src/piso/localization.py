@@ -40,7 +40,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import astropy.units as u
-import healpy as hp
 import numpy as np
 from scipy.optimize import brentq
 from scipy.special import ndtr
@@ -66,12 +65,27 @@ def _read_error(path, message):
     return PisoError(f"{path}: {message}")
 
 
-def _uniq_to_order_ipix(uniq):
-    """NUNIQ -> (order, NESTED pixel index)."""
-    from ligo.skymap.moc import uniq2nest
+#: The smallest NUNIQ index of each order 0..29 (4 * 4**order).
+_UNIQ_STARTS = np.int64(4) << (2 * np.arange(30, dtype=np.int64))
 
-    order, ipix = uniq2nest(np.asarray(uniq, dtype=np.int64))
-    return order.astype(np.int64), ipix.astype(np.int64)
+
+def _uniq_to_order_ipix(uniq):
+    """NUNIQ -> (order, NESTED pixel index), in exact integer arithmetic."""
+    uniq = np.asarray(uniq, dtype=np.int64)
+    order = np.searchsorted(_UNIQ_STARTS, uniq, side="right").astype(np.int64) - 1
+    return order, uniq - _UNIQ_STARTS[np.maximum(order, 0)]
+
+
+def _nside_to_pixarea(nside):
+    return _FOUR_PI / (12 * int(nside) ** 2)
+
+
+def _npix_to_nside(npix):
+    """NSIDE of a map of ``npix`` pixels; ValueError unless npix = 12 NSIDE^2 with NSIDE a power of 2."""
+    nside = int(round(np.sqrt(npix / 12)))
+    if npix <= 0 or 12 * nside * nside != npix or nside & (nside - 1):
+        raise ValueError(f"{npix} is not a valid number of HEALPix pixels")
+    return nside
 
 
 def _flat_to_moc(nest_columns, npix):
@@ -231,11 +245,13 @@ class Localization:
                 prob = columns.pop("PROB")
                 npix = prob.size
                 nside = meta["nside"]
-                cols = [prob / hp.nside2pixarea(nside)]
+                cols = [prob / _nside_to_pixarea(nside)]
                 names = [n for n in ("DISTMU", "DISTSIGMA", "DISTNORM") if n in columns]
                 cols += [columns.pop(n) for n in names]
                 if meta["ordering"] == "RING":
-                    r = hp.nest2ring(nside, np.arange(npix))
+                    from astropy_healpix.core import nested_to_ring
+
+                    r = nested_to_ring(np.arange(npix), nside)
                     cols = [c[r] for c in cols]
                     del r
                 del prob, columns
@@ -364,9 +380,10 @@ class Localization:
         out = np.full(ra.shape, -1, dtype=np.int64)
         if not np.any(ok):
             return out
-        theta = np.deg2rad(90.0 - dec[ok])
-        phi = np.deg2rad(np.mod(ra[ok], 360.0))
-        ipix = hp.ang2pix(1 << self._max_order, theta, phi, nest=True)
+        from astropy_healpix.core import lonlat_to_healpix
+
+        ipix = lonlat_to_healpix(np.deg2rad(np.mod(ra[ok], 360.0)) * u.rad, np.deg2rad(dec[ok]) * u.rad,
+                                 1 << self._max_order, order="nested")
         # cells sorted by first max-order pixel; the tiling is exact, so the
         # containing cell is the last one starting at or before ipix
         j = np.searchsorted(self._starts, ipix, side="right") - 1
@@ -589,8 +606,6 @@ class Localization:
 
 def _read_healpix_table(path):
     """Columns (float64/int64 1D arrays, upper-case names) and metadata of a sky-map file."""
-    from astropy.io import fits
-
     p = Path(path)
     if not p.exists():
         raise _read_error(path, "no such file")
@@ -605,6 +620,107 @@ def _read_healpix_table(path):
     if layout["hdus"] == 1 and not layout["tables"] and not layout["primary_data"]:
         raise _read_error(path, "truncated or corrupt FITS file, or not a sky map (no table after the "
                                 "primary header)")
+    fast = _read_flat_raw(path) if FLAT_FAST_PATH else None
+    if fast is not None:
+        columns, header = fast
+        is_moc = False
+    else:
+        columns, header, is_moc = _read_with_astropy(path)
+    return _check_table(path, columns, header, is_moc)
+
+
+#: Read large flat maps with :func:`_read_flat_raw` (False: always through astropy.io.fits).
+FLAT_FAST_PATH = True
+
+#: Smallest number of pixels read by the raw-buffer path (NSIDE 1024: 12.6 M).
+FLAT_FAST_MIN_PIXELS = 12 * 1024**2
+
+_FITS_BLOCK = 2880
+
+
+def _read_flat_raw(path):
+    """Columns and header of a flat HEALPix map read straight from the FITS bytes, or None.
+
+    For a plain layout only: a primary HDU without data, then a BINTABLE of float
+    columns (``D``/``E``, scalar or ``1024D``-style vectors) without scaling or nulls,
+    with at least :data:`FLAT_FAST_MIN_PIXELS` pixels. The rows are read into one numpy
+    record array in a single pass (gunzipped on the fly), which avoids astropy's
+    table machinery and copies (NSIDE 1024: ~4x faster). Anything else returns None
+    and the astropy reader is used; the values are the same either way.
+    """
+    import gzip
+    import re
+
+    from astropy.io import fits
+
+    try:
+        with open(path, "rb") as raw:
+            gz = raw.read(2) == b"\x1f\x8b"
+        f = gzip.open(path, "rb") if gz else open(path, "rb")
+        with f:
+            headers = []
+            for _ in range(2):
+                text = b""
+                while True:
+                    block = f.read(_FITS_BLOCK)
+                    if len(block) < _FITS_BLOCK:
+                        return None
+                    text += block
+                    if any(block[i:i + 8] == b"END     " for i in range(0, _FITS_BLOCK, 80)):
+                        break
+                headers.append(fits.Header.fromstring(text.decode("ascii")))
+            primary, header = headers
+            if primary.get("NAXIS", 0) != 0 or header.get("XTENSION") != "BINTABLE":
+                return None
+            if header.get("PCOUNT", 0) or str(header.get("ORDERING", "")).upper() == "NUNIQ":
+                return None
+            nrows, width, nfields = int(header["NAXIS2"]), int(header["NAXIS1"]), int(header["TFIELDS"])
+            names, formats, offsets, offset = [], [], [], 0
+            for k in range(1, nfields + 1):
+                m = re.fullmatch(r"\s*(\d*)([A-Z])\s*", str(header.get(f"TFORM{k}", "")))
+                if not m or any(f"{key}{k}" in header for key in ("TSCAL", "TZERO", "TNULL", "TDIM")):
+                    return None
+                repeat, code = int(m[1] or 1), m[2]
+                size = {"D": 8, "E": 4, "K": 8, "J": 4, "I": 2, "B": 1, "L": 1}.get(code)
+                if size is None:
+                    return None
+                if code in "DE":
+                    names.append(str(header.get(f"TTYPE{k}", f"col{k}")).strip())
+                    formats.append((f">f{size}", (repeat,)) if repeat > 1 else f">f{size}")
+                    offsets.append(offset)
+                offset += repeat * size
+            if offset != width:
+                return None
+            upper = {n.upper(): n for n in names}
+            if "PROBABILITY" in upper and "PROB" not in upper:
+                upper["PROB"] = upper.pop("PROBABILITY")
+            if "PROB" not in upper or "UNIQ" in upper:
+                return None
+            dtype = np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": width})
+            if nrows * int(np.prod(dtype[upper["PROB"]].shape)) < FLAT_FAST_MIN_PIXELS:
+                return None
+            rows = np.empty(nrows, dtype=dtype)
+            view = memoryview(rows.view(np.uint8).reshape(-1))
+            got = 0
+            while got < view.nbytes:
+                n = f.readinto(view[got:])
+                if not n:
+                    return None
+                got += n
+    except Exception:  # anything unusual: the astropy reader says what is wrong
+        return None
+    columns = {}
+    for key in ("PROB", "DISTMU", "DISTSIGMA", "DISTNORM"):
+        if key in upper:
+            columns[key] = rows[upper[key]].astype(np.float64).ravel()
+    return columns, header
+
+
+def _read_with_astropy(path):
+    """Columns, header and whether it is multi-order, read with astropy.io.fits."""
+    from astropy.io import fits
+
+    p = Path(path)
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
@@ -651,6 +767,11 @@ def _read_healpix_table(path):
         raise _read_error(path, "not enough memory to read the sky map") from None
     except Exception as exc:  # astropy raises OSError, TypeError, ... for non-FITS input
         raise _read_error(path, f"not a FITS file ({_one_line(exc)})") from None
+    return columns, header, is_moc
+
+
+def _check_table(path, columns, header, is_moc):
+    """Header checks and metadata common to both readers."""
 
     if str(header.get("COORDSYS", "C")).upper()[:1] not in ("C", "Q"):
         raise _read_error(path, f"sky map is in COORDSYS={header['COORDSYS']}, not equatorial (C)")
@@ -664,7 +785,7 @@ def _read_healpix_table(path):
         meta["ordering"] = ordering
         npix = columns["PROB"].size
         try:
-            nside = hp.npix2nside(npix)
+            nside = _npix_to_nside(npix)
         except ValueError:
             raise _read_error(
                 path, f"not a HEALPix sky map: {npix} pixels is not 12 NSIDE^2"
@@ -678,17 +799,42 @@ def _read_healpix_table(path):
     return columns, meta
 
 
+def _objid(value):
+    """OBJECT as ligo.skymap gives it: an int if it is one (or an ``...:N`` id), else a string."""
+    text = str(value).strip()
+    for candidate in (text, text.rsplit(":", 1)[-1] if text.count(":") == 2 else None):
+        try:
+            return int(candidate)
+        except (TypeError, ValueError):
+            pass
+    return text
+
+
+def _iso_to_gps(value):
+    from astropy.time import Time
+
+    return Time(str(value), scale="utc").gps
+
+
+#: Header card -> (metadata key, conversion), with ligo.skymap's key names.
+_META_CARDS = {
+    "OBJECT": ("objid", _objid), "REFERENC": ("url", str),
+    "INSTRUME": ("instruments", lambda v: {s.strip() for s in str(v).split(",") if s.strip()}),
+    "DATE-OBS": ("gps_time", _iso_to_gps), "DATE": ("gps_creation_time", _iso_to_gps),
+    "CREATOR": ("creator", str), "ORIGIN": ("origin", str), "RUNTIME": ("runtime", float),
+    "DISTMEAN": ("distmean", float), "DISTSTD": ("diststd", float), "LOGBCI": ("log_bci", float),
+    "LOGBSN": ("log_bsn", float), "VCSVERS": ("vcs_version", str), "VCSREV": ("vcs_revision", str),
+    "DATE-BLD": ("build_date", str),
+}  # fmt: skip
+
+
 def _parse_meta(header):
-    """Header -> metadata dict, with ligo.skymap's keys and conversions."""
+    """Header -> metadata dict, with ligo.skymap's keys and conversions (without importing it)."""
     meta = {}
-    try:
-        from ligo.skymap.io.fits import FITS_META_MAPPING
-    except ImportError:  # pragma: no cover - layout of ligo.skymap changed
-        FITS_META_MAPPING = ()
-    for key, fits_key, _, _, from_fits in FITS_META_MAPPING:
-        if fits_key in header and from_fits is not None and key not in meta:
+    for card, (key, convert) in _META_CARDS.items():
+        if card in header and key not in meta:
             try:
-                meta[key] = from_fits(header[fits_key])
+                meta[key] = convert(header[card])
             except Exception:  # a malformed optional card is not fatal
                 pass
     if "HISTORY" in header:

@@ -22,11 +22,36 @@ EXIT_BAD_INPUT = 2
 _NEGATIVE = re.compile(r"^-(?:\d|\.\d|inf\b|nan\b)", re.IGNORECASE)
 
 
-def _tools():
-    from . import alert, campaign, catalog, html_report, listen, plan, plot, simulate
+#: The tools: name -> (module in piso.cli, one-line help). ``piso --help`` shows these without
+#: importing any tool module (nor astropy); a tool's module is imported only when it runs.
+#: A new tool needs a line here (test_speed checks the help against the module's own).
+_TOOLS = {
+    "plan": ("plan", "plan pointings for one event"),
+    "plot": ("plot", "plot a plan"),
+    "report": ("html_report", "HTML report of a plan"),
+    "catalog": ("catalog", "ingest a galaxy catalog into a store; describe a store"),
+    "simulate": ("simulate", "simulate and localize BNS events with BAYESTAR"),
+    "campaign": ("campaign", "PISO vs galaxy-ranked over simulated events"),
+    "alert": ("alert", "plan from an IGWN alert notice"),
+    "listen": ("listen", "plan IGWN alerts from GCN Kafka as they arrive"),
+}
 
-    return {"plan": plan, "plot": plot, "report": html_report, "catalog": catalog, "simulate": simulate,
-            "campaign": campaign, "alert": alert, "listen": listen}
+
+def _tools(names=None):
+    """Tool modules by tool name (all, or those in ``names``)."""
+    import importlib
+
+    return {n: importlib.import_module(f"{__name__}.{_TOOLS[n][0]}") for n in (_TOOLS if names is None else names)}
+
+
+def _add_parsers(sub, argv):
+    """The tool named in ``argv`` gets its full parser, the others a stub with their one-line help."""
+    wanted = next((a for a in argv if not a.startswith("-")), None)
+    for name, module in _tools([wanted] if wanted in _TOOLS else []).items():
+        module.add_parser(sub)
+    for name, (_, text) in _TOOLS.items():
+        if name != wanted:
+            sub.add_parser(name, help=text, add_help=False)
 
 
 class _Warnings:
@@ -87,7 +112,6 @@ def main(argv=None):
     """Run the ``piso`` command line; returns the exit status."""
     argv = list(sys.argv[1:] if argv is None else argv)
     debug, argv = _debug(argv)
-    tools = _tools()
     parser = _Parser(
         prog="piso",
         description="Plan galaxy-targeted radio searches for gravitational-wave counterparts "
@@ -98,8 +122,7 @@ def main(argv=None):
     parser.add_argument("--version", action="version", version=f"piso {__version__}")
     sub = parser.add_subparsers(dest="tool", metavar="TOOL", parser_class=_Parser)
     sub.required = True
-    for name, module in tools.items():
-        module.add_parser(sub)
+    _add_parsers(sub, argv)
     warnings.showwarning = _Warnings()
     logging.basicConfig(level=logging.INFO, format="piso: note: %(message)s", stream=sys.stderr,
                         force=True)
