@@ -24,7 +24,9 @@ With :attr:`piso.schedule.ScheduleSettings.calibrators` set, a block is::
   is). So every target scan lies between two phase-calibrator scans at most one cycle
   apart, and the block ends with one. A target that fits in no sub-block is left out
   ("budget spent", "sets before it can be observed", "no phase calibrator up",
-  "longer than the phase-calibrator cycle"). Calibrators are never waited for.
+  "longer than the phase-calibrator cycle"); a target that has set is left out at once.
+  A closing calibrator scan is never waited for; an opening one is held for a target or
+  calibrator that rises later.
 * **Budget**: calibrator scans and the setup always count; their slews count when
   ``slew_in_budget``.
 * **Long targets** (``split_long``): a target longer than 75 % of the cycle is split
@@ -267,17 +269,6 @@ def calibrator_timeline(units, idx, tel, model, antenna, start, budget, settings
                 done = True
             except _Fail as f:
                 reasons.append(TOO_LONG if f.reason == "cycle" else f.reason)
-                if f.reason == "cycle" and pending > 0:
-                    # the open sub-block has room left: a later target of it that fits goes
-                    # first (one calibrator visit fewer), this one is taken next
-                    j = _fits_open(W, queue, pos, t_cal, t_alt, open_cal, P0, tail_end, last_stop)
-                    if j is not None:
-                        got = W.sim([queue[j], P0 + open_cal] + tail_end, ref=last_stop)
-                        W.commit(got[:1], scans, phase_cal=P0 + open_cal)
-                        pending += 1
-                        queue.pop(j)
-                        queue.insert(0, k)
-                        continue
         # B: close the open sub-block, open one with calibrator c, then the target
         if not done:
             for c in options:
@@ -395,27 +386,6 @@ def _block_calibrators(tel, cs, freq, start, end, horizon):
             _BLOCK_CACHE.pop(next(iter(_BLOCK_CACHE)))
         b = _BLOCK_CACHE[key] = _BlockCals(tel, cs, freq, start, end, horizon)
     return b
-
-
-LOOK_AHEAD = 6
-"""How many of the next targets are tried in an open sub-block the current one overruns."""
-
-
-def _fits_open(W, queue, pos, t_cal, t_alt, open_cal, P0, tail_end, last_stop):
-    """Position in ``queue`` (among the next ``LOOK_AHEAD``) of a target that may use the open
-    calibrator and fits in its sub-block now, or None."""
-    for j, k2 in enumerate(queue[:LOOK_AHEAD]):
-        i2 = pos[k2]
-        if open_cal != t_cal[i2] and open_cal not in t_alt[i2]:
-            continue
-        if W.rel[k2] > W.t:  # not up yet: no waiting inside a sub-block for it
-            continue
-        try:
-            W.sim([k2, P0 + open_cal] + tail_end, ref=last_stop)
-        except _Fail:
-            continue
-        return j
-    return None
 
 
 def _record_flux(c, band, freq):
