@@ -372,12 +372,19 @@ def test_calibrator_scans_above_elevation_limit(cal_schedules, key):
         assert p.extra["slew_s"] == pytest.approx(t, abs=1.0)
 
 
-def test_clustered_ordering_needs_fewer_calibrator_visits(cal_schedules):
+def test_clustered_ordering_observes_each_calibrator_group_once(cal_schedules):
+    """Clustered: the targets of one phase calibrator are observed together (the antenna never comes
+    back to a calibrator group it has left), at no loss of target time against the global order.
+    (With the fewest-calibrators choice the global order is often grouped too, so the number of
+    calibrator visits is no longer smaller by construction; 21 against 20 here.)"""
     _, out = cal_schedules
     c, g = out[True, "clustered"].summary, out[True, "global"].summary
     assert c["ordering"] == "clustered" and g["ordering"] == "nnls+calibrators"
-    assert c["n_calibrator_scans"] <= g["n_calibrator_scans"]
+    phase = [p.name for p in _rows(out[True, "clustered"]) if _kind(p) == "phase"]
+    runs = [name for k, name in enumerate(phase) if k == 0 or name != phase[k - 1]]
+    assert len(runs) == len(set(runs)) > 1
     assert c["total_exposure_s"] >= g["total_exposure_s"]
+    assert c["probability"] >= g["probability"] - 1e-12
 
 
 def test_long_target_split_in_parts(cal_schedules):
