@@ -433,7 +433,8 @@ def observe(inputs: Inputs, method, settings, *, iterations=4) -> Plan:
     """
     from astropy.time import TimeDelta
 
-    from .schedule import observable_mask, schedule_plan
+    from .schedule import schedule_plan
+    from .visibility import observable_mask
 
     block = float(u.Quantity(inputs.request.time_budget).to_value(u.s))
     pr, cat = inputs.problem, inputs.catalog

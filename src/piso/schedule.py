@@ -40,7 +40,7 @@ from .observing.timeline import BUDGET, NOT_UP, SETS, Antenna, Sky, iso, make_sc
 from .ordering import nnls_order
 from .plan import Plan
 from .slew import great_circle_deg
-from .visibility import SIDEREAL_DAY, observable_window, rise_set
+from .visibility import SIDEREAL_DAY, observable_mask, observable_window, rise_set  # noqa: F401 (observable_mask re-exported)
 
 __all__ = ["LEFT_OUT_REASONS", "ScheduleSettings", "observable_mask", "schedule_plan", "split_exposure",
            "SETS", "BUDGET", "NOT_UP"]
@@ -137,44 +137,6 @@ class ScheduleSettings:
 
             if not isinstance(self.calibrators, CalibratorSettings):
                 raise PisoError("ScheduleSettings: calibrators must be a CalibratorSettings or None")
-
-
-def observable_mask(telescope, ra_deg, dec_deg, start, end, horizon=None, min_duration=0.0):
-    """Which targets can be observed at all between ``start`` and ``end``.
-
-    For the planner: galaxies outside the mask can be removed before
-    planning, so that no beam is spent on them.
-
-    Parameters
-    ----------
-    telescope : `~piso.telescopes.Telescope` or str
-    ra_deg, dec_deg : array_like
-        ICRS positions (degrees).
-    start, end : `~astropy.time.Time`
-        The block.
-    horizon : `~astropy.units.Quantity` or float, optional
-        Elevation limit; default the telescope's.
-    min_duration : `~astropy.units.Quantity` or float
-        Shortest useful window (seconds if a number), e.g. the exposure.
-
-    Returns
-    -------
-    `numpy.ndarray` of bool
-        True where the first window in the block is at least ``min_duration``
-        long (declination limits, elevation limit and Sun distance included).
-    """
-    try:  # moved to piso.visibility (vectorised) on main; this is the fallback
-        from .visibility import observable_mask as _mask
-    except ImportError:
-        _mask = None
-    if _mask is not None:
-        return _mask(telescope, ra_deg, dec_deg, start, end, horizon=horizon, min_duration=min_duration)
-    win = observable_window(telescope, ra_deg, dec_deg, Time(start), Time(end), horizon=horizon)
-    dur = win.duration.to_value(u.s)
-    need = np.broadcast_to(np.asarray(_seconds(min_duration, "min_duration") if not np.ndim(min_duration)
-                                      else min_duration, float), dur.shape)
-    return win.observable & (dur >= need)
-
 
 
 def split_exposure(total_s, n_parts):

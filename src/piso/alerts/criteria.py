@@ -362,7 +362,7 @@ def observable_fraction(localization, telescope, start, within, *, min_window=30
     ``min_window`` between ``start`` and ``start + within`` (cell centres of the map)."""
     import astropy_healpix as ah
 
-    from ..schedule import observable_mask
+    from ..visibility import observable_mask
 
     cells = np.flatnonzero(localization.credible_area_cells(0.9))
     level, ipix = ah.uniq_to_level_ipix(localization.uniq[cells])

@@ -18,18 +18,13 @@ import numpy as np
 from astropy.time import TimeDelta
 
 from ..errors import PisoError
+from ..visibility import observable_mask
 from .epochs import Epoch, at, campaign_targets, delay_after, epoch_start, reobserve
 from .network import NetworkResult, claimed_mask, observe_on, overlap, plan_network, region_ids
 
 __all__ = ["SearchResult", "plan_search", "search_summary"]
 
 
-def _observable_mask(*args, **kwargs):
-    try:
-        from ..visibility import observable_mask
-    except ImportError:
-        from ..schedule import observable_mask
-    return observable_mask(*args, **kwargs)
 
 
 @dataclass
@@ -103,7 +98,7 @@ def plan_search(inputs, settings, *, epochs=None, merger=None, method="piso", st
         ok = np.ones(len(pr), bool)
         for e, ep in enumerate(epochs):
             t0 = starts[i][e]
-            ok &= _observable_mask(x.telescope, ra, dec, t0, t0 + TimeDelta(_block_s(x) * ep.depth, format="sec"),
+            ok &= observable_mask(x.telescope, ra, dec, t0, t0 + TimeDelta(_block_s(x) * ep.depth, format="sec"),
                                    min_duration=x.exposure.minimum_s)
         allowed.append(ok)
     first = [dataclasses.replace(s, start=starts[i][0]) for i, s in enumerate(settings)]
