@@ -36,7 +36,9 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import PisoError
-from ._common import check_schedule, format_dec, format_ra, kinds, optional, write_files
+from ._common import check_schedule, format_dec, format_ra, hms_duration, kinds, optional, write_files
+from .atca import MAX_NAME, render_scans
+from .atca import scans as atca_scans
 
 MAX_FIELDS = 2048
 MAX_NAME = 9
@@ -147,11 +149,9 @@ def render(schedule, mosname="piso"):
 
 def mosaic_schedule(schedule, mosname):
     """The ``.sch`` of the block with the targets as Mosaic scans of ``mosname``.mos."""
-    from . import atca
-
     rows, (ra0, dec0) = fields(schedule, mosname)
     cycle = _cycle(schedule)
-    full = atca.scans(schedule)
+    full = atca_scans(schedule)
     kind = kinds(schedule)
     out, k = [], 0
     for scan, kd in zip(full, kind):
@@ -163,15 +163,15 @@ def mosaic_schedule(schedule, mosname):
         if out and out[-1]["ScanType"] == "Mosaic":
             out[-1]["_cycles"] += n
         else:
-            m = dict(scan, Source=mosname[:atca.MAX_NAME], RA=format_ra(ra0, 2),
+            m = dict(scan, Source=mosname[:MAX_NAME], RA=format_ra(ra0, 2),
                      Dec=format_dec(dec0, 1, plus=False), ScanType="Mosaic", CalCode="",
                      Comment=f"{scan['Comment'].split(' plan start')[0].rsplit(' ', 1)[0]} mosaic".strip())
             m["_cycles"] = n
             out.append(m)
     for scan in out:
         if "_cycles" in scan:
-            scan["ScanLength"] = atca.hms_duration(int(round(scan.pop("_cycles") * cycle)))
-    return atca.render_scans(out)
+            scan["ScanLength"] = hms_duration(int(round(scan.pop("_cycles") * cycle)))
+    return render_scans(out)
 
 
 def write(schedule, path, *, force=False):

@@ -48,11 +48,9 @@ def _imports(root):
                     mod = ".".join(base + ([node.module] if node.module else []))
                 else:
                     mod = node.module or ""
-                for a in node.names:
-                    if f"{mod}.{a.name}" in mods:
-                        out.add(f"{mod}.{a.name}")
-                    elif mod in mods:
-                        out.add(mod)
+                if mod in mods:  # `from PKG import x` runs PKG/__init__ first: a dependency on PKG too
+                    out.add(mod)
+                out |= {f"{mod}.{a.name}" for a in node.names if f"{mod}.{a.name}" in mods}
         graph[name] = out - {name}
     return graph
 
