@@ -35,6 +35,7 @@ import numpy as np
 from astropy.time import Time, TimeDelta
 
 from .errors import PisoError
+from .units import value_in
 from .observing.cut import value_cut
 from .observing.timeline import BUDGET, NOT_UP, SETS, Antenna, Sky, iso, make_scans, time_scan, wrap_delta
 from .ordering import nnls_order
@@ -64,23 +65,7 @@ MAX_CUTS = 8
 
 
 def _deg_or_none(x, name):
-    if x is None:
-        return None
-    if isinstance(x, u.Quantity):
-        try:
-            return float(x.to_value(u.deg))
-        except u.UnitConversionError:
-            raise PisoError(f"{name}: {x} is not an angle") from None
-    return float(x)
-
-
-def _seconds(x, name):
-    if isinstance(x, u.Quantity):
-        try:
-            return float(x.to_value(u.s))
-        except u.UnitConversionError:
-            raise PisoError(f"{name}: {x} is not a time") from None
-    return float(x)
+    return None if x is None else float(value_in(x, u.deg, name))
 
 
 @dataclass
@@ -197,7 +182,7 @@ def schedule_plan(plan, telescope, settings, *, budget_s, keep_order=False) -> P
     tel = get_telescope(telescope)
     if not isinstance(settings, ScheduleSettings):
         raise PisoError("schedule_plan: settings must be a ScheduleSettings")
-    budget = _seconds(budget_s, "budget_s")
+    budget = float(value_in(budget_s, u.s, "budget_s"))
     if not (budget > 0 and np.isfinite(budget)):
         raise PisoError(f"schedule_plan: budget_s must be positive, not {budget}")
     start = settings.start

@@ -1,9 +1,11 @@
-"""Quantities from text, as typed on a command line (``7.5h``, ``11arcmin``, ``3GHz``)."""
+"""Quantities from text, as typed on a command line (``7.5h``, ``11arcmin``, ``3GHz``), and
+plain values of Quantities at the package's boundaries."""
 
 import math
 import re
 
 import astropy.units as u
+import numpy as np
 
 from .errors import PisoError
 
@@ -91,3 +93,20 @@ def check_range(q, name, *, minimum=None, maximum=None, inclusive=True, text=Non
     if maximum is not None and q > maximum:
         raise PisoError(f"{name}: {shown} is out of range; it must be at most {maximum:g}")
     return q
+
+
+def value_in(x, unit, name):
+    """``x`` in ``unit`` as a float array (a plain number is taken to be in ``unit``).
+
+    Raises
+    ------
+    PisoError
+        ``x`` is a Quantity of another kind (e.g. a length for a time), naming ``name``.
+    """
+    if isinstance(x, u.Quantity):
+        try:
+            return np.asarray(x.to_value(unit), dtype=float)
+        except u.UnitConversionError:
+            kind = str(u.Unit(unit).physical_type)
+            raise PisoError(f"{name}: {x} is not {'an' if kind[0] in 'aeiou' else 'a'} {kind}") from None
+    return np.asarray(x, dtype=float)

@@ -50,6 +50,7 @@ from astropy.time import Time, TimeDelta
 
 from ._config import fast_iers_table
 from .errors import PisoError
+from .units import value_in
 
 __all__ = [
     "Visibility",
@@ -81,12 +82,7 @@ def _telescope(telescope):
 
 
 def _deg(x, name):
-    if isinstance(x, u.Quantity):
-        try:
-            return np.asarray(x.to_value(u.deg), dtype=float)
-        except u.UnitConversionError:
-            raise PisoError(f"{name}: {x} is not an angle") from None
-    return np.asarray(x, dtype=float)
+    return value_in(x, u.deg, name)
 
 
 def _horizon(telescope, horizon):
@@ -416,15 +412,6 @@ def observable_window(
     )
 
 
-def _seconds(x, name):
-    if isinstance(x, u.Quantity):
-        try:
-            return float(x.to_value(u.s))
-        except u.UnitConversionError:
-            raise PisoError(f"{name}: {x} is not a time") from None
-    return float(x)
-
-
 def _sun_vectors(start, span_s, step_s=3600.0):
     """Geocentric apparent Sun unit vectors on a grid of ``step_s`` over ``[0, span_s]`` (s)."""
     n = max(2, int(np.ceil(span_s / step_s)) + 1)
@@ -510,10 +497,7 @@ def observable_mask(telescope, ra_deg, dec_deg, start, end, horizon=None, min_du
     if ok.any():
         sep = _sun_separation_at(ra[ok], dec[ok], start, w0[ok], span)
         ok[ok] = sep >= sun_min
-    if isinstance(min_duration, u.Quantity):
-        need = min_duration.to_value(u.s) if min_duration.unit.physical_type == "time" else _seconds(min_duration, "min_duration")
-    else:
-        need = np.asarray(min_duration, float)  # seconds, one for all or one per target
+    need = value_in(min_duration, u.s, "min_duration")  # one for all or one per target
     return ok & (w1 - w0 >= need)
 
 

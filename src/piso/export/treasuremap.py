@@ -97,25 +97,19 @@ def planned_pointings(plan, *, instrument_ids=None, snr=None):
         freq = float(band.frequency.to_value("GHz"))
     if snr is None:
         snr = s.get("snr", s.get("settings", {}).get("snr", 5.0))
-    from ..search.epochs import scans_of
-
     by_name = {}
-    for sc in scans_of(plan):
-        if sc["kind"] != "target":
+    for sc in plan.timeline():
+        if sc.kind != "target":
             continue
-        if not sc["start_utc"]:
+        if not sc.start_utc:
             raise PisoError("Treasure Map pointings need a scheduled plan (times); drop --no-schedule")
-        if sc["name"] in by_name:
-            by_name[sc["name"]]["_exposure"] += sc["exposure_s"]
+        name = sc.pointing or sc.name
+        if name in by_name:  # a pointing split around phase-calibrator visits: its parts add up
+            by_name[name]["_exposure"] += float(sc.exposure_s)
             continue
-        by_name[sc["name"]] = {"ra": sc["ra_deg"], "dec": sc["dec_deg"], "_start": sc["start_utc"],
-                               "_exposure": sc["exposure_s"]}
-    prob = {p.name: float(p.probability) for p in plan.pointings if p.extra.get("kind", "target") == "target"}
-    if not getattr(plan, "scans", None):  # one pointing per scan: the parts share the probability
-        prob = {}
-        for p in plan.pointings:
-            if p.extra.get("kind", "target") == "target":
-                prob[p.name] = prob.get(p.name, 0.0) + float(p.probability)
+        by_name[name] = {"ra": float(sc.ra_deg), "dec": float(sc.dec_deg), "_start": sc.start_utc,
+                         "_exposure": float(sc.exposure_s)}
+    prob = {p.name: float(p.probability) for p in plan.pointings}
     out = []
     for name, r in by_name.items():
         depth = None

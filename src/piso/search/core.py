@@ -170,9 +170,7 @@ def search_summary(result, *, compare=True):
             got = _targets(plan)
             every[i] &= got
             wanted = _targets(plans[i][0])
-            why = {n: "only some of its parts scheduled" for n in s.get("partial_pointings", [])}
-            for d in s.get("left_out_pointings", []):
-                why.setdefault(d["name"], d["reason"])
+            why = {d["name"]: d["reason"] for d in s.get("left_out_pointings", [])}
             missing = [{"name": k, "reason": why.get(k, "not scheduled")} for k in sorted(wanted - got)]
             per.append({
                 "telescope": x.telescope.name, "start_utc": s.get("start_utc"), "end_utc": s.get("end_utc"),

@@ -25,6 +25,7 @@ import numpy as np
 from astropy.time import Time, TimeDelta
 
 from ..errors import PisoError
+from ..units import value_in
 from ..plan import Plan, Pointing
 
 __all__ = ["Epoch", "parse_epochs", "merger_time", "epoch_start", "campaign_targets", "reobserve",
@@ -52,7 +53,7 @@ class Epoch:
 
 def _seconds(x):
     """Seconds from a time Quantity (or a number of seconds)."""
-    return float(u.Quantity(x, u.s).to_value(u.s))
+    return float(value_in(x, u.s, "time"))
 
 
 def epoch_label(delay):
@@ -168,55 +169,22 @@ def scans_of(plan):
     """Every scan of a scheduled plan in observing order, as dicts.
 
     Keys ``name`` (the pointing's for a target scan), ``kind``, ``ra_deg``, ``dec_deg``,
-    ``exposure_s``, ``start_utc``, ``stop_utc``, ``part``, ``n_parts``. Reads both plan
-    layouts: a ``scans`` list beside whole pointings, or one pointing per scan with the
-    timeline in its ``extra``.
+    ``exposure_s``, ``start_utc``, ``stop_utc``, ``part``, ``n_parts``.
     """
-    scans = getattr(plan, "scans", None)
-    if scans:
-        return [{"name": s.pointing or s.name if s.kind == "target" else s.name, "kind": s.kind,
-                 "ra_deg": float(s.ra_deg), "dec_deg": float(s.dec_deg), "exposure_s": float(s.exposure_s),
-                 "start_utc": s.start_utc, "stop_utc": s.stop_utc, "part": int(s.part), "n_parts": int(s.n_parts)}
-                for s in scans]
-    return [{"name": p.name, "kind": p.extra.get("kind", "target"), "ra_deg": float(p.ra_deg),
-             "dec_deg": float(p.dec_deg), "exposure_s": float(p.exposure_s),
-             "start_utc": p.extra.get("start_utc", ""), "stop_utc": p.extra.get("stop_utc", ""),
-             "part": int(p.extra.get("part", 1) or 1), "n_parts": int(p.extra.get("n_parts", 1) or 1)}
-            for p in plan.pointings]
+    return [{"name": s.pointing or s.name if s.kind == "target" else s.name, "kind": s.kind,
+             "ra_deg": float(s.ra_deg), "dec_deg": float(s.dec_deg), "exposure_s": float(s.exposure_s),
+             "start_utc": s.start_utc, "stop_utc": s.stop_utc, "part": int(s.part), "n_parts": int(s.n_parts)}
+            for s in plan.timeline()]
 
 
-def campaign_targets(plan, *, partial=None):
-    """The target pointings a scheduled plan observes whole, as they were chosen.
+def campaign_targets(plan):
+    """The target pointings of a plan, as they were chosen (timeline keys removed), by name.
 
-    Calibrator scans are dropped and the timeline keys removed; a target split into
-    parts around phase-calibrator visits becomes one pointing again (exposure and
-    probability summed). A target of which only some parts are scheduled does not
-    reach its galaxies: it is left out (its name is appended to ``partial`` if a list
-    is given).
+    A scheduled plan's pointings are whole (:func:`piso.schedule.schedule_plan` keeps or
+    drops all the scans of a pointing), so these are the pointings it observes whole.
     """
-    if getattr(plan, "scans", None):  # pointings are whole already, the timeline is in the scans
-        return sorted((dataclasses.replace(p, extra={k: v for k, v in p.extra.items() if k not in TIMELINE_KEYS})
-                       for p in plan.pointings), key=lambda p: p.name)
-    groups = {}
-    for p in plan.pointings:
-        if p.extra.get("kind", "target") == "target":
-            groups.setdefault(p.name, []).append(p)
-    out = []
-    for name, parts in groups.items():
-        n_parts = int(parts[0].extra.get("n_parts", 1) or 1)
-        if len(parts) < n_parts:
-            if partial is not None:
-                partial.append(name)
-            continue
-        q = parts[0]
-        galaxies = next((x.galaxies for x in parts if x.n_galaxies), q.galaxies)
-        extra = {k: v for k, v in q.extra.items() if k not in TIMELINE_KEYS}
-        q = dataclasses.replace(q, exposure_s=float(sum(x.exposure_s for x in parts)), galaxies=galaxies, extra=extra)
-        if q.n_galaxies:
-            q.probability = float(np.sum(galaxies["probability"]))
-            q.beam_probability = float(np.sum(galaxies["probability"] * galaxies["beam_response"]))
-        out.append(q)
-    return sorted(out, key=lambda p: p.name)
+    return sorted((dataclasses.replace(p, extra={k: v for k, v in p.extra.items() if k not in TIMELINE_KEYS})
+                   for p in plan.pointings), key=lambda p: p.name)
 
 
 def covered(plan):
@@ -279,12 +247,11 @@ def reobserve(targets, telescope, settings, budget_s, *, summary=None, depth=1.0
         s = settings if not shift else dataclasses.replace(
             settings, start=settings.start + TimeDelta(_seconds(shift), format="sec"))
         got = _fit(plan, telescope, s, _seconds(budget_s) * depth, max_extension)
-        n_whole = len(campaign_targets(got.plan))
+        n_whole = len(got.plan.pointings)
         if best is None or n_whole > best[0]:
             best = (n_whole, got)
         if n_whole == len(pts):
             break
-    _finish(best[1].plan)
     return best[1]
 
 
@@ -303,18 +270,6 @@ def _fit(plan, telescope, settings, budget, max_extension):
         budget = min(limit, budget + max(need, 60.0))
     extended = budget - first
     return Reobserved(sched, budget, extended)
-
-
-def _finish(plan):
-    """Totals of the target pointings observed whole (as :func:`piso.pipeline.observe` reports them)."""
-    s = plan.summary
-    partial = []
-    pts = campaign_targets(plan, partial=partial)
-    s["probability"] = float(sum(p.probability for p in pts))
-    s["n_pointings"] = len(pts)
-    s["n_galaxies"] = int(sum(p.n_galaxies for p in pts))
-    s["time_used_s"] = float(sum(p.exposure_s for p in pts))
-    s["partial_pointings"] = partial
 
 
 def delay_after(merger, start):

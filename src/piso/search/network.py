@@ -153,10 +153,8 @@ def observe_on(inputs, keep, method, settings):
     keep = np.asarray(keep, bool)
     pr = inputs.problem
     sub = Problem(index=pr.index[keep], vec=pr.vec[keep], prob=pr.prob[keep], distance_mpc=pr.distance_mpc[keep])
-    from .epochs import _finish
 
     plan = observe(dataclasses.replace(inputs, problem=sub), method, settings)
-    _finish(plan)  # count only pointings observed whole
     s = plan.summary
     s.setdefault("region", {})["n_galaxies"] = int(len(pr))
     s["excluded_galaxies"] = {"n_galaxies": int(np.count_nonzero(~keep)), "probability": float(pr.prob[~keep].sum())}
