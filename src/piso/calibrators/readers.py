@@ -382,8 +382,8 @@ def vlbi_flux(cal, freq_ghz, which="total"):
     return float(10 ** np.interp(math.log10(freq_ghz), fr, s))
 
 
-@lru_cache(maxsize=None)
-def _cached(kind, key=""):
+def _parse(kind, key=""):
+    """The records of a bundled list, parsed from its text."""
     if kind == "vla":
         return tuple(read_vla_list())
     if kind == "meerkat":
@@ -393,3 +393,90 @@ def _cached(kind, key=""):
     if kind == "icrf3":
         return tuple(read_sched_catalog())
     raise KeyError(kind)
+
+
+def _bundled_files(kind, key=""):
+    if kind == "vla":
+        return [data_path("vla_calibrator_list.txt.gz")]
+    if kind == "meerkat":
+        k = "UHF" if str(key).upper() in ("UHF", "U") else "L"
+        return [data_path("meerkat") / f for f in MEERKAT_FILES[k]]
+    if kind == "atca":
+        return [data_path("atca_calibrators.csv")]
+    if kind == "icrf3":
+        return [data_path("sources_allfreq_2024a.icrf3.gz")]
+    raise KeyError(kind)
+
+
+#: Fields of :class:`Calibrator` in the order the cache stores them.
+_FIELDS = ("name", "ra_deg", "dec_deg", "catalog", "aliases", "position_code", "bands", "tags",
+           "flux_model", "fluxes", "source_file")
+
+
+def _to_plain(c):
+    """A record as JSON values (``bands`` as ``[letter, codes, flux, uvmin, uvmax]`` lists)."""
+    bands = [[b.letter, b.codes, b.flux_jy, b.uvmin_kl, b.uvmax_kl] for b in c.bands.values()]
+    return [c.name, c.ra_deg, c.dec_deg, c.catalog, list(c.aliases), c.position_code, bands,
+            list(c.tags), None if c.flux_model is None else list(c.flux_model),
+            [list(f) for f in c.fluxes], c.source_file]
+
+
+def _from_plain(row):
+    name, ra, dec, catalog, aliases, pc, bands, tags, model, fluxes, source = row
+    return Calibrator(name=name, ra_deg=ra, dec_deg=dec, catalog=catalog, aliases=tuple(aliases),
+                      position_code=pc, bands={b[0]: VLABand(*b) for b in bands}, tags=tuple(tags),
+                      flux_model=None if model is None else tuple(model),
+                      fluxes=tuple(tuple(f) for f in fluxes), source_file=source)
+
+
+def _cache_path(kind, key=""):
+    """Cache file of a bundled list, named by a hash of the list's files and of this reader's
+    source (a new list or a changed reader makes a new file); None if caching is off."""
+    import hashlib
+
+    from .._config import _cache_dir
+
+    folder = _cache_dir()
+    if folder is None:
+        return None
+    h = hashlib.sha256(repr((kind, key, _FIELDS)).encode())
+    h.update(Path(__file__).read_bytes())
+    for f in _bundled_files(kind, key):
+        h.update(f.name.encode())
+        h.update(f.read_bytes())
+    return folder / f"calibrators-{kind}{'-' + key if key else ''}-{h.hexdigest()[:20]}.json"
+
+
+@lru_cache(maxsize=None)
+def _cached(kind, key=""):
+    """The records of a bundled list, parsed once per process and kept as JSON in the piso
+    cache folder (``$PISO_CACHE_DIR`` or ``~/.cache/piso``; ``PISO_CACHE_DIR=""``: off).
+
+    Reading the JSON (~20 ms for the 4588 ICRF3 sources) replaces parsing the text
+    (~0.4 s); the records are equal (floats survive JSON exactly). The cache is only a
+    speed-up: an unreadable, foreign or unwritable cache file falls back to parsing.
+    """
+    import json
+    import os
+
+    try:
+        path = _cache_path(kind, key)
+    except OSError:
+        path = None
+    if path is not None and path.is_file():
+        try:
+            doc = json.loads(path.read_text())
+            if doc.get("fields") == list(_FIELDS):
+                return tuple(_from_plain(r) for r in doc["records"])
+        except (OSError, ValueError, TypeError, KeyError, AttributeError):
+            pass
+    records = _parse(kind, key)
+    if path is not None:
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+            tmp.write_text(json.dumps({"fields": list(_FIELDS), "records": [_to_plain(c) for c in records]}))
+            os.replace(tmp, path)
+        except OSError:
+            pass
+    return records

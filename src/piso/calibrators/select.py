@@ -407,17 +407,17 @@ def _pack(cals, flux, code, quality=None):
 
 
 def _all_records(telescope, band):
+    """The telescope's own lists, then ICRF3 (a generator: ICRF3 is read only if reached)."""
     name = telescope.name.lower()
     if name == "vla":
-        recs = list(_cached("vla"))
+        yield from _cached("vla")
     elif name == "meerkat":
-        recs = list(_cached("meerkat", "UHF" if str(band).upper() in ("UHF", "U") else "L"))
-        recs += list(_cached("meerkat", "L"))
+        yield from _cached("meerkat", "UHF" if str(band).upper() in ("UHF", "U") else "L")
+        yield from _cached("meerkat", "L")
     elif name == "atca":
-        recs = list(_cached("atca")) + list(_cached("meerkat", "L"))
-    else:
-        recs = []
-    return recs + list(_cached("icrf3"))
+        yield from _cached("atca")
+        yield from _cached("meerkat", "L")
+    yield from _cached("icrf3")
 
 
 def find_calibrator(telescope, name, band=None):

@@ -304,3 +304,59 @@ def test_calibration_overhead_counts_scans_and_their_slews():
     assert got["scans_s"] == 420 + 60 * 3
     assert got["slews_s"] == (0 + 100 + 30 + 40) + (20 + 25)  # into calibrators, and out of them to targets
     assert got["n_scans"] == 4
+
+
+@pytest.mark.parametrize("kind, key", [("vla", ""), ("icrf3", ""), ("meerkat", "L"), ("meerkat", "UHF"), ("atca", "")])
+def test_calibrator_cache_gives_the_parsed_records(kind, key, tmp_path, monkeypatch):
+    """The JSON cache of a bundled list holds the same records as parsing the text."""
+    from piso.calibrators import readers as R
+
+    monkeypatch.setenv("PISO_CACHE_DIR", str(tmp_path))
+    R._cached.cache_clear()
+    try:
+        first = R._cached(kind, key)  # parses and writes the cache
+        path = R._cache_path(kind, key)
+        assert path.is_file() and path.parent == tmp_path
+        R._cached.cache_clear()
+        again = R._cached(kind, key)  # read from the cache
+        assert again == R._parse(kind, key) == first
+        assert [type(c.fluxes) for c in again] == [tuple] * len(again)
+        assert all(type(b) is R.VLABand for c in again for b in c.bands.values())
+    finally:
+        R._cached.cache_clear()
+
+
+def test_calibrator_cache_damaged_or_off(tmp_path, monkeypatch):
+    """A foreign or damaged cache file is parsed around; ``PISO_CACHE_DIR=""`` writes nothing."""
+    from piso.calibrators import readers as R
+
+    monkeypatch.setenv("PISO_CACHE_DIR", str(tmp_path))
+    parsed = R._parse("meerkat", "L")
+    R._cached.cache_clear()
+    try:
+        R._cached("meerkat", "L")
+        path = R._cache_path("meerkat", "L")
+        for text in ('{"fields": ["name"], "records": [[1]]}', "{not json", '{"fields": 1}'):
+            path.write_text(text)
+            R._cached.cache_clear()
+            assert R._cached("meerkat", "L") == parsed
+        monkeypatch.setenv("PISO_CACHE_DIR", "")
+        R._cached.cache_clear()
+        assert R._cache_path("meerkat", "L") is None and R._cached("meerkat", "L") == parsed
+    finally:
+        R._cached.cache_clear()
+
+
+def test_flux_calibrator_found_without_reading_icrf3(monkeypatch):
+    """A VLA flux calibrator is in the VLA list: ICRF3 is not read to find it."""
+    from piso.calibrators import readers as R
+
+    real = R._cached.__wrapped__
+    asked = []
+    monkeypatch.setattr("piso.calibrators.select._cached", lambda kind, key="": asked.append(kind) or real(kind, key))
+    cal = find_calibrator(get_telescope("vla"), "3C286")
+    assert cal.name == "J1331+3030" and asked == ["vla"]
+    vla_names = {n for c in real("vla") for n in c.names()}
+    only_icrf3 = next(c for c in real("icrf3") if not set(c.names()) & vla_names)
+    assert find_calibrator(get_telescope("vla"), only_icrf3.name) == only_icrf3
+    assert asked[-2:] == ["vla", "icrf3"]
