@@ -41,7 +41,6 @@ from pathlib import Path
 
 import astropy.units as u
 import numpy as np
-from scipy.optimize import brentq
 from scipy.special import ndtr
 
 from .errors import PisoError, PisoWarning
@@ -544,6 +543,8 @@ class Localization:
             lo -= 50.0
             if lo < hi - 2000:  # the restricted cells cannot hold `level`
                 raise PisoError(f"{self.path}: cannot find the {level} credible volume")
+        from scipy.optimize import brentq  # scipy.optimize costs ~0.15 s to import: only when needed
+
         return brentq(excess, lo, hi, xtol=1e-12, rtol=1e-14, maxiter=500)
 
     def credible_volume(self, level=0.9) -> u.Quantity:

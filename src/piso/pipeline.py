@@ -197,6 +197,9 @@ of the normalisation (the sky map's probability outside it is 1 %)."""
 def _read_galaxies(catalog, request, localization):
     """A catalog file, or the part of a catalog store (e.g. ``glade+``) the sky map needs."""
     from .catalogs import read_catalog
+
+    if Path(catalog).is_file():  # a catalog file: no need to import the store (pyarrow.parquet)
+        return read_catalog(catalog, columns=request.columns)
     from .catalogs.store import is_store, open_store
 
     if is_store(catalog) or str(catalog).lower() in ("glade+", "gladeplus"):
