@@ -87,7 +87,7 @@ def _npix_to_nside(npix):
     return nside
 
 
-def _flat_to_moc(nest_columns, npix):
+def _flat_to_moc(nest_columns, npix, words=None):
     """Losslessly merge a flat NESTED map into multi-order cells.
 
     Four sibling pixels merge into their parent when every column is exactly
@@ -97,9 +97,17 @@ def _flat_to_moc(nest_columns, npix):
     Parameters
     ----------
     nest_columns : list of numpy.ndarray
-        Per-pixel values in NESTED order, one array per column.
+        Per-pixel values in NESTED order, one array per column (any float dtype and
+        byte order, e.g. views into the FITS rows; the output is float64).
     npix : int
         Number of pixels, ``12 * 4**order``.
+    words : numpy.ndarray, optional
+        ``(npix, k)`` uint64 view of the same values' bit patterns (float64 columns).
+        The finest level, the only large one, then compares bits instead of converting
+        every column to native floats first. Bit equality is float equality except for
+        NaN (equal bits, unequal floats) and +0/-0 (unequal bits, equal floats); if a
+        merged group holds a NaN or an unmerged pixel is -0, the floats decide instead,
+        so the cells are the same either way.
 
     Returns
     -------
@@ -107,9 +115,26 @@ def _flat_to_moc(nest_columns, npix):
     columns : list of numpy.ndarray
     """
     order = int(round(np.log2(npix // 12) / 2))
-    cols = [np.asarray(c) for c in nest_columns]
-    uniform = np.ones(npix, dtype=bool)  # cell is uniform down to the max order
+    cols = list(nest_columns)
     out_uniq, out_cols = [], [[] for _ in cols]
+    uniform = None
+    if words is not None and order > 0:
+        w4 = words.reshape(-1, 4, words.shape[1])
+        same = (w4[:, 1:, :] == w4[:, :1, :]).all(axis=(1, 2))
+        del w4
+        ipix = np.flatnonzero(~np.repeat(same, 4))
+        emitted = [np.asarray(c[ipix], dtype=np.float64) for c in cols]
+        reps = [np.asarray(c[0::4], dtype=np.float64) for c in cols]
+        if not (any(np.isnan(r[same]).any() for r in reps)
+                or any((np.signbit(e) & (e == 0)).any() for e in emitted)):
+            out_uniq.append(ipix + (4 << (2 * order)))
+            for o, e in zip(out_cols, emitted):
+                o.append(e)
+            cols, uniform, order = reps, same, order - 1
+        del emitted, reps
+    cols = [np.asarray(c, dtype=np.float64) for c in cols]
+    if uniform is None:
+        uniform = np.ones(npix, dtype=bool)  # cell is uniform down to the max order
     while True:
         if order > 0:
             same = uniform.reshape(-1, 4).all(axis=1)
@@ -241,10 +266,11 @@ class Localization:
                 probdensity = columns.pop("PROBDENSITY")
                 dist = [columns.get(n) for n in ("DISTMU", "DISTSIGMA", "DISTNORM")]
             else:
+                words = columns.pop(_WORDS, None)
                 prob = columns.pop("PROB")
                 npix = prob.size
                 nside = meta["nside"]
-                cols = [prob / _nside_to_pixarea(nside)]
+                cols = [prob]
                 names = [n for n in ("DISTMU", "DISTSIGMA", "DISTNORM") if n in columns]
                 cols += [columns.pop(n) for n in names]
                 if meta["ordering"] == "RING":
@@ -252,10 +278,13 @@ class Localization:
 
                     r = nested_to_ring(np.arange(npix), nside)
                     cols = [c[r] for c in cols]
+                    words = None
                     del r
                 del prob, columns
-                uniq, cols = _flat_to_moc(cols, npix)
-                probdensity = cols[0]
+                # cells merge where the file's values are equal; density = probability / pixel area
+                uniq, cols = _flat_to_moc(cols, npix, words)
+                del words
+                probdensity = cols[0] / _nside_to_pixarea(nside)
                 found = dict(zip(names, cols[1:]))
                 dist = [found.get(n) for n in ("DISTMU", "DISTSIGMA", "DISTNORM")]
         except MemoryError:
@@ -633,8 +662,8 @@ def _read_healpix_table(path):
 #: Read large flat maps with :func:`_read_flat_raw` (False: always through astropy.io.fits).
 FLAT_FAST_PATH = True
 
-#: Smallest number of pixels read by the raw-buffer path (NSIDE 1024: 12.6 M).
-FLAT_FAST_MIN_PIXELS = 12 * 1024**2
+#: Smallest number of pixels read by the raw-buffer path (any: it is faster at every size).
+FLAT_FAST_MIN_PIXELS = 0
 
 _FITS_BLOCK = 2880
 
@@ -711,10 +740,21 @@ def _read_flat_raw(path):
     except Exception:  # anything unusual: the astropy reader says what is wrong
         return None
     columns = {}
-    for key in ("PROB", "DISTMU", "DISTSIGMA", "DISTNORM"):
-        if key in upper:
-            columns[key] = rows[upper[key]].astype(np.float64).ravel()
+    keys = [key for key in ("PROB", "DISTMU", "DISTSIGMA", "DISTNORM") if key in upper]
+    for key in keys:
+        col = rows[upper[key]]
+        columns[key] = col if col.ndim == 1 else col.astype(np.float64).ravel()  # scalar: a view
+    fields = [dtype.fields[upper[key]] for key in keys]
+    if width % 8 == 0 and all(f[0] == np.dtype(">f8") and f[1] % 8 == 0 for f in fields):
+        idx = sorted(f[1] // 8 for f in fields)
+        if idx == list(range(idx[0], idx[-1] + 1)):  # one run of 8-byte words in each row
+            words = rows.view(np.uint8).view(np.uint64).reshape(nrows, width // 8)
+            columns[_WORDS] = words[:, idx[0]:idx[-1] + 1]
     return columns, header
+
+
+#: Key of the rows' bit patterns among the raw reader's columns (see :func:`_flat_to_moc`).
+_WORDS = "__words__"
 
 
 def _read_with_astropy(path):

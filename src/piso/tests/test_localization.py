@@ -352,3 +352,48 @@ def test_gw170817_contains_ngc4993(skymaps):
     assert 100 < loc.credible_volume(0.9).to_value(u.Mpc**3) < 1000
     mean, std = loc.distance_summary()
     assert mean.to_value(u.Mpc) == pytest.approx(38.0, abs=0.1)
+
+
+def _blocky_rows(rng, order, specials):
+    """Big-endian FITS-like rows of a flat NESTED map made of uniform blocks of random sizes,
+    with groups of four siblings that differ only by ``specials`` (NaN, -0.0, ...)."""
+    npix = 12 * 4**order
+    rows = np.zeros(npix, dtype=[("PROB", ">f8"), ("DISTMU", ">f8"), ("DISTSIGMA", ">f8")])
+    start = 0
+    while start < npix:
+        size = 4 ** int(rng.integers(0, order + 1))
+        while start % size:
+            size //= 4
+        size = min(size, npix - start)
+        for name in rows.dtype.names:
+            rows[name][start:start + size] = rng.choice([0.5, 1.0, 2.0, 3.0])
+        start += size
+    for value in specials:  # a group of 4 siblings otherwise equal: NaN in all four, or one -0.0
+        for _ in range(int(rng.integers(1, 4))):
+            g = 4 * int(rng.integers(0, npix // 4))
+            rows[g:g + 4] = rows[g]
+            name = rows.dtype.names[int(rng.integers(0, 3))]
+            rows[name][g:g + 4] = 0.0 if value == 0 else value
+            rows[name][g + int(rng.integers(0, 4))] = value
+    return rows
+
+
+@pytest.mark.parametrize("specials", [(), (np.nan,), (-0.0,), (0.0, -0.0), (np.nan, -0.0, np.inf)])
+def test_flat_to_moc_bit_patterns_give_the_float_cells(specials):
+    """The raw reader's first merge level compares bit patterns: the same cells as comparing
+    native floats, also with NaN (equal bits, not equal) and -0.0 (unequal bits, equal)."""
+    from piso.localization import _flat_to_moc
+
+    rng = np.random.default_rng(len(specials) + 7)
+    for order in (1, 2, 3):
+        rows = _blocky_rows(rng, order, specials)
+        npix = rows.size
+        floats = [rows[n].astype(np.float64) for n in rows.dtype.names]
+        words = rows.view(np.uint8).view(np.uint64).reshape(npix, 3)
+        ref_uniq, ref_cols = _flat_to_moc(floats, npix)
+        uniq, cols = _flat_to_moc([rows[n] for n in rows.dtype.names], npix, words)
+        assert np.array_equal(uniq, ref_uniq)
+        assert ref_uniq.size < npix or specials  # blocks do merge
+        for a, b in zip(cols, ref_cols):
+            assert a.dtype == np.float64 and np.array_equal(a, b, equal_nan=True)
+            assert np.array_equal(np.signbit(a), np.signbit(b))
