@@ -7,7 +7,8 @@ and measures the wall time and the peak RSS of that child (``resource.getrusage
 children are run from a fresh grandchild each). Beside each map: the time ligo.skymap
 takes to read it (``read_sky_map(path, moc=True)``), whole process (import + read)
 and the read call alone, in the same run; beside gwemopt's galaxy mode when its venv
-exists (``/work/peers-venv``, see ``benchmarks/peers/``), else a note.
+exists (``/work/peers-venv``, see ``benchmarks/peers/``; VLA S rows by default, whole process,
+cached by inputs in ``--cache``), else a note.
 
 Catalogs: synthetic GLADE+ text files (40 columns, ``null`` for missing), galaxies
 drawn uniformly in each map's 90 % credible volume (``piso.catalogs.uniform_in_volume``,
@@ -17,6 +18,7 @@ masses from 50MGC), seeded, cached in ``--cache``; and the bundled 50MGC catalog
     python benchmarks/bench_end_to_end.py --piso-path /work/main/src --label before
     python benchmarks/bench_end_to_end.py --cases S190425z-1e5 --repeat 3
     python benchmarks/bench_end_to_end.py --markdown benchmarks/results/end_to_end.md
+    python benchmarks/bench_end_to_end.py --only-gwemopt           # fill the gwemopt cache first
 """
 
 import argparse
@@ -153,16 +155,72 @@ def run_case(name, telescope, args, env, tmp):
     return row
 
 
-def gwemopt_note():
-    if PEERS_PY.exists():
-        return ("gwemopt venv found at %s, but this benchmark does not drive it yet "
-                "(benchmarks/run_all.py does)" % PEERS_PY)
-    return f"gwemopt skipped: no peers venv at {PEERS_PY} (see benchmarks/peers/)"
+def gwemopt_note(args):
+    if not PEERS_PY.exists():
+        return f"gwemopt skipped: no peers venv at {PEERS_PY} (see benchmarks/peers/)."
+    if not args.gwemopt:
+        return "gwemopt not run (--no-gwemopt)."
+    return ("gwemopt: 0.4.2 from the peers venv (`benchmarks/peers/gwemopt_driver.py`), galaxy mode "
+            "(`--tilesType galaxy --doSchedule --ignore_observability`, grade S) on the same galaxies, square "
+            "FOV of the area of the beam's 10 % cut disc, one exposure for every pointing (the on-axis time "
+            "reaching the region's probability-weighted 90th-percentile distance, as `run_all.py`), the same "
+            f"7.5 h budget; whole process (import + catalog + tiling + schedule), timeout {args.gwemopt_timeout:.0f} s; "
+            f"results cached in `{args.cache}` by inputs, so a cached run shows the time it took when it ran.")
+
+
+def gwemopt_case(name, telescope, args):
+    """gwemopt's galaxy mode on the case's galaxies (whole process), cached by inputs."""
+    import hashlib
+
+    skymap, n = CASES[name]
+    cat = catalog_for(skymap, n, args.cache)
+    key = hashlib.sha1(f"{skymap}|{cat}|{os.path.getsize(cat)}|{telescope}|v1".encode()).hexdigest()[:16]
+    done = Path(args.cache) / f"gwemopt-{key}.json"
+    if done.exists():
+        return json.loads(done.read_text())
+    sys.path.insert(0, str(SRC))
+    sys.path.insert(0, str(HERE))
+    from run_all import peer_galaxy_table, peer_setup
+
+    from piso.pipeline import PlanRequest, prepare
+
+    tel = TELESCOPES[telescope]
+    inputs = prepare(PlanRequest(skymap=str(skymap), catalog=cat, telescope=tel[1], band=tel[3]))
+    budget = 7.5 * 3600
+    exposure, fov, _ = peer_setup(inputs, budget, inputs.problem)
+    with tempfile.TemporaryDirectory() as tmp:
+        gpath, opath = Path(tmp) / "galaxies.ecsv", Path(tmp) / "out.json"
+        peer_galaxy_table(inputs.catalog).write(gpath, format="ascii.ecsv")
+        cmd = ["timeout", str(int(args.gwemopt_timeout)), str(PEERS_PY), str(HERE / "peers" / "gwemopt_driver.py"),
+               str(skymap), str(gpath), str(opath), "--fov-deg", f"{fov:.5f}", "--exposure-s", f"{exposure:.0f}",
+               "--budget-s", f"{budget:.0f}"]
+        r = timed(cmd, dict(os.environ))
+        out = {"wall_s": r["wall_s"], "cpu_s": r["cpu_s"], "peak_mb": r["peak_mb"], "rc": r["rc"],
+               "galaxies": len(inputs.catalog), "fov_deg": fov, "exposure_s": exposure,
+               "when": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
+               "load": " ".join(f"{x:.1f}" for x in os.getloadavg())}
+        if opath.exists():
+            res = json.loads(opath.read_text())
+            out.update(status=res["status"], n_pointings=len(res["pointings"]), inner_wall_s=res["wall_s"])
+        else:
+            out.update(status="timed out" if r["rc"] == 124 else
+                       "failed: " + " | ".join((r["stderr"] or r["stdout"]).strip().splitlines()[-2:]))
+    done.write_text(json.dumps(out))
+    return out
 
 
 def _target(case, telescope, lig):
     base = 5.0 if (case in DENSE or telescope.startswith("MeerKAT")) else 3.0
     return f"{base:.0f}" + (f"; {1.5 * lig['wall_s'] + 1:.1f}" if lig and "wall_s" in lig else "")
+
+
+def _gw_cell(row):
+    g = row.get("gwemopt")
+    if not g:
+        return ""
+    if g.get("status") != "ok":
+        return f"{g.get('status', '?')[:60]} after {g['wall_s']:.0f} s"
+    return f"{g['wall_s']:.1f} / {g['cpu_s']:.1f}, {g['peak_mb']:.0f}, {g.get('n_pointings')}"
 
 
 def markdown(rows, maps, meta, before=None):
@@ -175,7 +233,8 @@ def markdown(rows, maps, meta, before=None):
              "Target: whole process ≤ 3 s (dense and MeerKAT cases ≤ 5 s) and ≤ 1.5 × the ligo.skymap "
              "process + 1 s. ligo.skymap: `read_sky_map(path, moc=True)`, whole process (import + read) / the "
              "call alone.", ""]
-    head = "| case | telescope | wall s | CPU s | peak MB | ligo.skymap s (process / call) | target s | pointings | probability |"
+    head = ("| case | telescope | wall s | CPU s | peak MB | ligo.skymap s (process / call) | target s | pointings "
+            "| probability | gwemopt: wall / CPU s, peak MB, pointings |")
     if prev:
         head += " before: wall s | before: CPU s | before: peak MB | before: probability |"
     lines += [head, "|" + "---|" * (head.count("|") - 1)]
@@ -183,12 +242,13 @@ def markdown(rows, maps, meta, before=None):
         m = maps.get(r["case"], {})
         lig = f"{m['wall_s']:.2f} / {m['call_s']:.2f}" if "wall_s" in m else "-"
         if r.get("error"):
-            cells = [r["case"], r["telescope"], f"failed: {r['error'][:80]}", "", "", lig, _target(r["case"], r["telescope"], m), "", ""]
+            cells = [r["case"], r["telescope"], f"failed: {r['error'][:80]}", "", "", lig, _target(r["case"], r["telescope"], m), "", "",
+                     _gw_cell(r)]
         else:
             prob = r.get("probability")
             cells = [r["case"], r["telescope"], f"{r['wall_s']:.2f}", f"{r.get('cpu_s', float('nan')):.2f}",
                      f"{r['peak_mb']:.0f}", lig, _target(r["case"], r["telescope"], m), str(r.get("n_pointings", "")),
-                     "" if prob is None else f"{prob:.4f}"]
+                     "" if prob is None else f"{prob:.4f}", _gw_cell(r)]
         if prev:
             p = prev.get((r["case"], r["telescope"]), {})
             pp = p.get("probability")
@@ -217,6 +277,12 @@ def main(argv=None):
     parser.add_argument("--markdown", help="write the Markdown table here")
     parser.add_argument("--before", help="JSON of an earlier run (--json) to show beside")
     parser.add_argument("--render", help="only render this JSON (--json of a run) to --markdown")
+    parser.add_argument("--no-gwemopt", dest="gwemopt", action="store_false",
+                        help="do not run gwemopt beside the cases (it runs when its venv exists)")
+    parser.add_argument("--gwemopt-telescopes", nargs="*", default=["VLA S"], choices=list(TELESCOPES))
+    parser.add_argument("--gwemopt-timeout", type=float, default=1200.0)
+    parser.add_argument("--only-gwemopt", action="store_true",
+                        help="only run (and cache) gwemopt on the cases, e.g. ahead of the piso runs")
     parser.add_argument("--extra", nargs=argparse.REMAINDER, default=[], help="more piso plan options")
     args = parser.parse_args(argv)
     before = json.loads(Path(args.before).read_text()) if args.before else None
@@ -225,11 +291,17 @@ def main(argv=None):
         Path(args.markdown).write_text(markdown(run["rows"], run["ligo_skymap"], run["meta"], before))
         return
     Path(args.cache).mkdir(parents=True, exist_ok=True)
+    if args.only_gwemopt:
+        for name in args.cases:
+            for telescope in args.gwemopt_telescopes:
+                print(f"{name:20s} {telescope:10s} gwemopt: {_gw_cell({'gwemopt': gwemopt_case(name, telescope, args)})}",
+                      flush=True)
+        return
     env = dict(os.environ, PYTHONPATH=args.piso_path)
     meta = {"label": args.label, "piso_path": args.piso_path, "repeat": args.repeat,
             "when": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
             "load_before": " ".join(os.getloadavg().__repr__().strip("()").split(", ")[:3]),
-            "gwemopt": gwemopt_note()}
+            "gwemopt": gwemopt_note(args)}
     helps = [timed([PISO, "--help"], env) for _ in range(max(3, args.repeat))]
     meta["help"] = {"wall_s": min(h["wall_s"] for h in helps), "walls_s": [h["wall_s"] for h in helps]}
     print(f"piso --help: {meta['help']['wall_s']:.2f} s", flush=True)
@@ -245,6 +317,9 @@ def main(argv=None):
             maps[name] = min(good, key=lambda r: r["wall_s"]) if good else reads[0]
             for telescope in args.telescopes:
                 row = run_case(name, telescope, args, env, tmp)
+                if args.gwemopt and PEERS_PY.exists() and telescope in args.gwemopt_telescopes:
+                    row["gwemopt"] = gwemopt_case(name, telescope, args)
+                    print(f"{name:20s} {telescope:10s} gwemopt: {_gw_cell(row)}", flush=True)
                 rows.append(row)
                 m = maps[name]
                 print(f"{name:20s} {telescope:10s} {row['wall_s']:6.2f} s (cpu {row['cpu_s']:.2f} s) "
