@@ -165,7 +165,10 @@ def gwemopt_note(args):
             "FOV of the area of the beam's 10 % cut disc, one exposure for every pointing (the on-axis time "
             "reaching the region's probability-weighted 90th-percentile distance, as `run_all.py`), the same "
             f"7.5 h budget; whole process (import + catalog + tiling + schedule), timeout {args.gwemopt_timeout:.0f} s; "
-            f"results cached in `{args.cache}` by inputs, so a cached run shows the time it took when it ran.")
+            f"results cached in `{args.cache}` by inputs, so a cached run shows the time it took when it ran. "
+            f"Catalogs above {args.gwemopt_max_galaxies:.0e} galaxies are not run: a trial on S190425z with 1e5 "
+            "galaxies (12:04 UTC, load ~13) was still in gwemopt's 'Generating galaxy struct' after 28 min wall "
+            "(177 s CPU, 750 MB) and was stopped.")
 
 
 def gwemopt_case(name, telescope, args):
@@ -173,6 +176,8 @@ def gwemopt_case(name, telescope, args):
     import hashlib
 
     skymap, n = CASES[name]
+    if n != "50MGC" and n > args.gwemopt_max_galaxies:
+        return {"status": f"not run: {n:.0e} galaxies > --gwemopt-max-galaxies", "wall_s": 0.0}
     cat = catalog_for(skymap, n, args.cache)
     key = hashlib.sha1(f"{skymap}|{cat}|{os.path.getsize(cat)}|{telescope}|v1".encode()).hexdigest()[:16]
     done = Path(args.cache) / f"gwemopt-{key}.json"
@@ -218,6 +223,8 @@ def _gw_cell(row):
     g = row.get("gwemopt")
     if not g:
         return ""
+    if g.get("status", "").startswith("not run"):
+        return g["status"].split(" >")[0]
     if g.get("status") != "ok":
         return f"{g.get('status', '?')[:60]} after {g['wall_s']:.0f} s"
     return f"{g['wall_s']:.1f} / {g['cpu_s']:.1f}, {g['peak_mb']:.0f}, {g.get('n_pointings')}"
@@ -281,6 +288,9 @@ def main(argv=None):
                         help="do not run gwemopt beside the cases (it runs when its venv exists)")
     parser.add_argument("--gwemopt-telescopes", nargs="*", default=["VLA S"], choices=list(TELESCOPES))
     parser.add_argument("--gwemopt-timeout", type=float, default=1200.0)
+    parser.add_argument("--gwemopt-max-galaxies", type=float, default=2e4,
+                        help="run gwemopt only on catalogs up to this size (a trial on S190425z with 1e5 galaxies "
+                             "was still in 'Generating galaxy struct' after 28 min wall / 177 s CPU)")
     parser.add_argument("--only-gwemopt", action="store_true",
                         help="only run (and cache) gwemopt on the cases, e.g. ahead of the piso runs")
     parser.add_argument("--extra", nargs=argparse.REMAINDER, default=[], help="more piso plan options")
