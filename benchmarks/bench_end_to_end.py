@@ -339,6 +339,9 @@ def main(argv=None):
                       f"(cpu {m.get('cpu_s', float('nan')):.2f}) "
                       f"ptg {row.get('n_pointings')} gal {row.get('n_galaxies')} p {row.get('probability')}"
                       f"{'  ERROR ' + row['error'] if row.get('error') else ''}", flush=True)
+                if args.json:  # after every row, so that an interrupted run keeps what it measured
+                    meta["load_after"] = " ".join(f"{x:.1f}" for x in os.getloadavg()) + " (partial)"
+                    Path(args.json).write_text(json.dumps({"meta": meta, "rows": rows, "ligo_skymap": maps}, indent=1))
     meta["load_after"] = " ".join(os.getloadavg().__repr__().strip("()").split(", ")[:3])
     print(meta["gwemopt"])
     if args.json:
