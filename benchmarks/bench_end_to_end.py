@@ -283,7 +283,8 @@ def main(argv=None):
     parser.add_argument("--json", help="also write the rows as JSON here")
     parser.add_argument("--markdown", help="write the Markdown table here")
     parser.add_argument("--before", help="JSON of an earlier run (--json) to show beside")
-    parser.add_argument("--render", help="only render this JSON (--json of a run) to --markdown")
+    parser.add_argument("--render", nargs="+", help="only render these JSON files (--json of runs; rows joined, "
+                                                    "the first one's meta) to --markdown")
     parser.add_argument("--no-gwemopt", dest="gwemopt", action="store_false",
                         help="do not run gwemopt beside the cases (it runs when its venv exists)")
     parser.add_argument("--gwemopt-telescopes", nargs="*", default=["VLA S"], choices=list(TELESCOPES))
@@ -297,8 +298,15 @@ def main(argv=None):
     args = parser.parse_args(argv)
     before = json.loads(Path(args.before).read_text()) if args.before else None
     if args.render:
-        run = json.loads(Path(args.render).read_text())
-        Path(args.markdown).write_text(markdown(run["rows"], run["ligo_skymap"], run["meta"], before))
+        runs = [json.loads(Path(p).read_text()) for p in args.render]
+        rows = [r for run in runs for r in run["rows"]]
+        maps = {k: v for run in runs for k, v in run["ligo_skymap"].items()}
+        meta = dict(runs[0]["meta"])
+        if len(runs) > 1:
+            meta["when"] = ", ".join(run["meta"]["when"] for run in runs)
+            meta["load_before"] = ", ".join(str(run["meta"]["load_before"]) for run in runs)
+            meta["load_after"] = ", ".join(str(run["meta"].get("load_after")) for run in runs)
+        Path(args.markdown).write_text(markdown(rows, maps, meta, before))
         return
     Path(args.cache).mkdir(parents=True, exist_ok=True)
     if args.only_gwemopt:
