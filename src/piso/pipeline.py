@@ -198,7 +198,9 @@ def _read_galaxies(catalog, request, localization):
     """A catalog file, or the part of a catalog store (e.g. ``glade+``) the sky map needs."""
     from .catalogs import read_catalog
 
-    if Path(catalog).is_file():  # a catalog file: no need to import the store (pyarrow.parquet)
+    import os
+
+    if isinstance(catalog, (str, os.PathLike)) and Path(catalog).is_file():  # no store import (pyarrow.parquet)
         return read_catalog(catalog, columns=request.columns)
     from .catalogs.store import is_store, open_store
 
