@@ -667,6 +667,9 @@ FLAT_FAST_MIN_PIXELS = 0
 
 _FITS_BLOCK = 2880
 
+#: Bytes read into the rows at a time (a gzip stream copies each request through a bytes object).
+_READ_CHUNK = 1 << 24
+
 
 def _read_flat_raw(path):
     """Columns and header of a flat HEALPix map read straight from the FITS bytes, or None.
@@ -732,8 +735,8 @@ def _read_flat_raw(path):
             rows = np.empty(nrows, dtype=dtype)
             view = memoryview(rows.view(np.uint8).reshape(-1))
             got = 0
-            while got < view.nbytes:
-                n = f.readinto(view[got:])
+            while got < view.nbytes:  # in chunks: GzipFile.readinto reads a whole request into a temporary
+                n = f.readinto(view[got:got + _READ_CHUNK])
                 if not n:
                     return None
                 got += n
