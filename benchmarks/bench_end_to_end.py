@@ -171,8 +171,9 @@ def gwemopt_note(args):
             "(177 s CPU, 750 MB) and was stopped.")
 
 
-def gwemopt_case(name, telescope, args):
-    """gwemopt's galaxy mode on the case's galaxies (whole process), cached by inputs."""
+def gwemopt_case(name, telescope, args, cached_only=False):
+    """gwemopt's galaxy mode on the case's galaxies (whole process), cached by inputs
+    (``cached_only``: the cached result or None)."""
     import hashlib
 
     skymap, n = CASES[name]
@@ -183,6 +184,8 @@ def gwemopt_case(name, telescope, args):
     done = Path(args.cache) / f"gwemopt-{key}.json"
     if done.exists():
         return json.loads(done.read_text())
+    if cached_only:
+        return None
     sys.path.insert(0, str(SRC))
     sys.path.insert(0, str(HERE))
     from run_all import peer_galaxy_table, peer_setup
@@ -267,8 +270,10 @@ def markdown(rows, maps, meta, before=None):
         lines += ["", f"`piso --help`: {h['wall_s']:.2f} s wall (runs {', '.join(f'{w:.2f}' for w in h['walls_s'])}), "
                       "target ≤ 0.5 s" + (f"; before: {before['meta']['help']['wall_s']:.2f} s" if before else "") + "."]
     lines += ["", meta["gwemopt"], "",
-              "Probabilities of different runs differ also because `--start auto` follows the clock; "
-              "the quality check (speed-ups on against off, same inputs) is `src/piso/tests/test_speed.py`.", ""]
+              "Probabilities of different runs differ because `--start auto` follows the clock and, with a fixed "
+              "`--start`, because the ordering's local search stops on a wall-clock limit (a loaded machine "
+              "gives slightly different schedules); the quality check (speed-ups on against off, same inputs) "
+              "is `src/piso/tests/test_speed.py`.", ""]
     return "\n".join(lines)
 
 
@@ -300,8 +305,14 @@ def main(argv=None):
     if args.render:
         runs = [json.loads(Path(p).read_text()) for p in args.render]
         rows = [r for run in runs for r in run["rows"]]
+        for r in rows:  # gwemopt results run earlier (e.g. --only-gwemopt), from the cache
+            if args.gwemopt and PEERS_PY.exists() and r["telescope"] in args.gwemopt_telescopes and "gwemopt" not in r:
+                g = gwemopt_case(r["case"], r["telescope"], args, cached_only=True)
+                if g is not None:
+                    r["gwemopt"] = g
         maps = {k: v for run in runs for k, v in run["ligo_skymap"].items()}
         meta = dict(runs[0]["meta"])
+        meta["gwemopt"] = gwemopt_note(args)
         if len(runs) > 1:
             meta["when"] = ", ".join(run["meta"]["when"] for run in runs)
             meta["load_before"] = ", ".join(str(run["meta"]["load_before"]) for run in runs)
@@ -318,7 +329,7 @@ def main(argv=None):
     env = dict(os.environ, PYTHONPATH=args.piso_path)
     meta = {"label": args.label, "piso_path": args.piso_path, "repeat": args.repeat,
             "when": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
-            "load_before": " ".join(os.getloadavg().__repr__().strip("()").split(", ")[:3]),
+            "load_before": " ".join(f"{x:.1f}" for x in os.getloadavg()),
             "gwemopt": gwemopt_note(args)}
     helps = [timed([PISO, "--help"], env) for _ in range(max(3, args.repeat))]
     meta["help"] = {"wall_s": min(h["wall_s"] for h in helps), "walls_s": [h["wall_s"] for h in helps]}
@@ -350,7 +361,7 @@ def main(argv=None):
                 if args.json:  # after every row, so that an interrupted run keeps what it measured
                     meta["load_after"] = " ".join(f"{x:.1f}" for x in os.getloadavg()) + " (partial)"
                     Path(args.json).write_text(json.dumps({"meta": meta, "rows": rows, "ligo_skymap": maps}, indent=1))
-    meta["load_after"] = " ".join(os.getloadavg().__repr__().strip("()").split(", ")[:3])
+    meta["load_after"] = " ".join(f"{x:.1f}" for x in os.getloadavg())
     print(meta["gwemopt"])
     if args.json:
         Path(args.json).write_text(json.dumps({"meta": meta, "rows": rows, "ligo_skymap": maps}, indent=1))
