@@ -233,6 +233,56 @@ def _gw_cell(row):
     return f"{g['wall_s']:.1f} / {g['cpu_s']:.1f}, {g['peak_mb']:.0f}, {g.get('n_pointings')}"
 
 
+_FIXED = r"""
+import json, sys, time
+c = time.process_time
+out = {}
+t = c()
+import piso.cli.plan  # noqa: F401
+from piso.pipeline import PlanRequest, footprint_probability, prepare
+from piso.search.network import parse_telescope  # noqa: F401 (what a one-telescope plan imports)
+out["imports"] = c() - t
+t = c()
+inp = prepare(PlanRequest(skymap=sys.argv[1], catalog=sys.argv[2]))
+out["prepare"] = c() - t
+t = c()
+from piso.calibrators import CalibratorSettings, flux_candidates, phase_candidates, resolve_settings
+from piso.telescopes import get_telescope
+tel = get_telescope("vla")
+cs = resolve_settings(CalibratorSettings(), tel, "S")
+flux_candidates(tel, cs), phase_candidates(tel, cs, 3.0)
+out["calibrator lists"] = c() - t
+import numpy as np
+k = inp.problem.index[np.argsort(-inp.problem.prob)[:250]]
+t = c()
+for _ in range(5):
+    footprint_probability(inp.localization, inp.catalog.ra_deg[k], inp.catalog.dec_deg[k], 11.64)
+out["5 x footprint_probability"] = c() - t
+print(json.dumps(out))
+"""
+
+
+def fixed_costs(paths, repeat, cache):
+    """CPU seconds of a VLA S plan's fixed costs on S190425z + 1e5 galaxies (imports, prepare,
+    the calibrator lists, 5 footprint probabilities of 250 beams), each ``--piso-path`` in turn,
+    ``repeat`` times; the least of each."""
+    skymap, n = CASES["S190425z-1e5"]
+    cat = catalog_for(skymap, n, cache)
+    best = {p: {} for p in paths}
+    for _ in range(repeat):
+        for p in paths:
+            r = subprocess.run([sys.executable, "-c", _FIXED, str(skymap), cat], capture_output=True, text=True,
+                               env=dict(os.environ, PYTHONPATH=p))
+            if r.returncode:
+                print(p, "failed:", r.stderr.strip().splitlines()[-1:])
+                continue
+            for k, v in json.loads(r.stdout.strip().splitlines()[-1]).items():
+                best[p][k] = min(v, best[p].get(k, float("inf")))
+    for p, b in best.items():
+        print(f"{p}: " + ", ".join(f"{k} {v:.3f}" for k, v in b.items()) + f"; sum {sum(b.values()):.3f} s CPU")
+    return best
+
+
 def markdown(rows, maps, meta, before=None):
     """The results as a Markdown table (with a ``before`` run's rows beside, if given)."""
     prev = {(r["case"], r["telescope"]): r for r in (before or {}).get("rows", [])}
@@ -299,9 +349,15 @@ def main(argv=None):
                              "was still in 'Generating galaxy struct' after 28 min wall / 177 s CPU)")
     parser.add_argument("--only-gwemopt", action="store_true",
                         help="only run (and cache) gwemopt on the cases, e.g. ahead of the piso runs")
+    parser.add_argument("--fixed-costs", nargs="+", metavar="PISO_PATH",
+                        help="only time the fixed costs (imports, prepare, calibrator lists, footprints; CPU s, "
+                             "least of --repeat) of these piso source folders, in turn")
     parser.add_argument("--extra", nargs=argparse.REMAINDER, default=[], help="more piso plan options")
     args = parser.parse_args(argv)
     before = json.loads(Path(args.before).read_text()) if args.before else None
+    if args.fixed_costs:
+        fixed_costs(args.fixed_costs, args.repeat, args.cache)
+        return
     if args.render:
         runs = [json.loads(Path(p).read_text()) for p in args.render]
         rows = [r for run in runs for r in run["rows"]]
