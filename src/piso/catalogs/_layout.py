@@ -14,8 +14,12 @@ A store is a directory::
     │   └── Norder=K/Dir=D/Npix=P.parquet    D = P // 10000 * 10000
     └── .ingest/                 journal and shards while an ingest runs (removed at the end)
 
-Rows in a partition file are sorted by ``_healpix_29`` (the NESTED pixel index at
-order 29, as HATS does), so a pixel at any order is a contiguous run of rows.
+Layout 2 (``format_version`` 2 in the manifest): rows in a partition file are sorted by
+``(distance, _healpix_29, _row)`` and written in row groups of ``row_group_rows``
+galaxies, so each row group is a distance slab whose min/max statistics (and its
+``_healpix_29`` range) let a query skip it without reading it. Layout 1 (piso before
+issue 12) sorted rows by ``_healpix_29`` only; such stores are still read, with
+pruning by sky position only.
 """
 
 import os
@@ -45,7 +49,8 @@ SKYMAP = "skymap.fits"
 SKYMAP_ORDER = 8
 
 FORMAT_NAME = "piso-catalog-store"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+"""Layout written by this piso (1: rows sorted by ``_healpix_29``; 2: by distance)."""
 
 #: Core columns (name, unit) every store has, in GalaxyCatalog field order.
 CORE = (

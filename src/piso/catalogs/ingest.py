@@ -12,8 +12,10 @@ The ingest runs in three steps, each of which a rerun resumes:
    and the sky is cut into HATS partitions: the coarsest NESTED pixels holding at
    most ``max_rows`` galaxies (or every pixel at a fixed ``order``).
 3. *reduce*: each partition's rows are gathered from the shards, sorted by
-   ``(_healpix_29, _row)`` and written as ``dataset/Norder=K/Dir=D/Npix=P.parquet``
-   (temp file, then rename). Then ``_metadata``, ``partition_info.csv``,
+   ``(distance, _healpix_29, _row)`` (layout 2; layout 1 sorted by ``(_healpix_29, _row)``)
+   and written as ``dataset/Norder=K/Dir=D/Npix=P.parquet`` in row groups of
+   :data:`ROW_GROUP_ROWS` rows (temp file, then rename), so that each row group is a
+   distance slab whose min/max statistics let a query skip it. Then ``_metadata``, ``partition_info.csv``,
    ``hats.properties``, the manifest, and last of all ``_COMPLETE``.
 
 Memory is bounded by one chunk (about 0.5 GB at the default 500 000 lines) plus one
@@ -35,7 +37,6 @@ from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
-import pyarrow.compute as pc
 import pyarrow.csv as pacsv
 import pyarrow.parquet as pq
 
@@ -54,8 +55,9 @@ DEFAULT_CHUNK_ROWS = 500_000
 DEFAULT_MAX_ROWS = 200_000
 """Largest partition of an adaptive (HATS-like) layout, in galaxies."""
 
-ROW_GROUP_ROWS = 16_384
-"""Parquet row-group size: the unit read by a query inside a partition file."""
+ROW_GROUP_ROWS = 4096
+"""Parquet row-group size: the unit read by a query inside a partition file. Rows are
+sorted by distance, so a row group is a distance slab of this many galaxies."""
 
 SHARD_ORDER = 3
 """HEALPix order of the record batches in a scan shard."""
@@ -564,15 +566,10 @@ def _reduce(run):
             table = pa.Table.from_batches(pieces)
             if table.num_rows != n:
                 raise RuntimeError(f"partition {o}/{p}: {table.num_rows} rows gathered, {n} counted")
-            table = table.take(pc.sort_indices(
-                table, sort_keys=[(L.INDEX_COLUMN, "ascending"), (L.ROW_COLUMN, "ascending")]))
             path = dataset / L.partition_path(o, p)
             path.parent.mkdir(parents=True, exist_ok=True)
             tmp = path.with_name(f".{path.name}.tmp")
-            pq.write_table(
-                table, tmp, row_group_size=ROW_GROUP_ROWS, compression="zstd",
-                sorting_columns=[pq.SortingColumn(0), pq.SortingColumn(table.schema.get_field_index(L.ROW_COLUMN))],
-            )  # fmt: skip
+            _write_partition(table, tmp, journal["identity"]["layout"], journal["identity"]["row_group_rows"])
             os.replace(tmp, path)
             journal["reduced"] = k + 1
             run.save()
@@ -581,6 +578,23 @@ def _reduce(run):
         bar.close()
         for f in files:
             f.close()
+
+
+def _write_partition(table, path, layout, row_group_rows):
+    """Sort a partition's rows for its layout and write them as Parquet.
+
+    Layout 2: by ``(distance, _healpix_29, _row)`` (rows without distance last), so
+    each row group of ``row_group_rows`` rows is a distance slab; statistics are
+    written for the columns a query prunes on. Layout 1: by ``(_healpix_29, _row)``.
+    """
+    names = (["distance"] if layout >= 2 else []) + [L.INDEX_COLUMN, L.ROW_COLUMN]
+    # numpy sorts NaN (a null distance) last; np.lexsort sorts by its last key first
+    table = table.take(np.lexsort([table[name].to_numpy() for name in reversed(names)]))
+    pq.write_table(
+        table, path, row_group_size=row_group_rows, compression="zstd",
+        sorting_columns=[pq.SortingColumn(table.schema.get_field_index(n), nulls_first=False) for n in names],
+        write_statistics=names if layout >= 2 else True,
+    )  # fmt: skip
 
 
 # ------------------------------------------------------------------ finish
@@ -646,7 +660,7 @@ def _finish(run, total):
     units = {f.name: (f.metadata or {}).get(b"unit", b"").decode() for f in schema}
     manifest = {
         "format": L.FORMAT_NAME,
-        "format_version": L.FORMAT_VERSION,
+        "format_version": journal["identity"]["layout"],
         "name": journal["name"],
         "source": journal["identity"]["path"],
         "source_kind": journal["identity"]["kind"],
@@ -659,6 +673,8 @@ def _finish(run, total):
         "index_column": L.INDEX_COLUMN,
         "partitioning": {"order": journal["identity"]["order"], "max_rows": journal["identity"]["max_rows"]},
         "partitions": parts,
+        "row_order": (["distance"] if journal["identity"]["layout"] >= 2 else []) + [L.INDEX_COLUMN, L.ROW_COLUMN],
+        "row_group_rows": journal["identity"]["row_group_rows"],
         "distance_range_mpc": [min(r[0] for r in ranges), max(r[1] for r in ranges)] if ranges else None,
         "sky_fraction": float(np.count_nonzero(skymap) / skymap.size),
         "sky_fraction_order": L.SKYMAP_ORDER,
@@ -689,12 +705,13 @@ def _write_skymap(path, total, order):
     os.replace(tmp, path)
 
 
-def _identity(source, kind, order, max_rows, chunk_rows, columns, format):
+def _identity(source, kind, order, max_rows, chunk_rows, columns, format, layout, row_group_rows):
     stat = source.stat()
     return {
         "path": str(source.resolve()), "size": stat.st_size, "mtime_ns": stat.st_mtime_ns,
         "kind": kind, "order": order, "max_rows": None if order is not None else max_rows,
         "chunk_rows": chunk_rows, "columns": columns, "format": format,
+        "layout": layout, "row_group_rows": row_group_rows,
     }  # fmt: skip
 
 
@@ -710,6 +727,8 @@ def ingest(
     progress=True,
     resume=True,
     force=False,
+    layout=None,
+    row_group_rows=ROW_GROUP_ROWS,
 ) -> StoreInfo:
     """Ingest a galaxy catalog into a HEALPix-partitioned store (once; resumable).
 
@@ -735,6 +754,11 @@ def ingest(
         Continue an unfinished ingest into ``out`` (default); False starts over.
     force : bool
         Replace a complete store, or an unfinished one of another source/options.
+    layout : int, optional
+        Store layout version (default :data:`~piso.catalogs._layout.FORMAT_VERSION`);
+        1 writes the old layout (rows sorted by ``_healpix_29`` only), for comparisons.
+    row_group_rows : int
+        Parquet row-group size (galaxies): the distance slab a query reads or skips.
 
     Returns
     -------
@@ -771,13 +795,19 @@ def ingest(
         raise PisoError(f"--max-rows must be at least 1, got {max_rows}")
     if int(chunk_rows) < 1:
         raise PisoError(f"--chunk-rows must be at least 1, got {chunk_rows}")
+    layout = L.FORMAT_VERSION if layout is None else int(layout)
+    if layout not in (1, 2):
+        raise PisoError(f"store layout must be 1 or 2, not {layout}")
+    if int(row_group_rows) < 1:
+        raise PisoError(f"row_group_rows must be at least 1, got {row_group_rows}")
     if out.exists() and not out.is_dir():
         raise PisoError(f"--out {out}: exists and is not a folder")
     if out.exists() and not _ours(out):
         raise PisoError(f"{out} exists and is not a piso catalog store; give a new or empty folder")
     order = None if order is None else int(order)
     kind = "glade+" if detect_format(source, format) == "glade+" else "table"
-    identity = _identity(source, kind, order, int(max_rows), int(chunk_rows), columns, format)
+    identity = _identity(source, kind, order, int(max_rows), int(chunk_rows), columns, format, layout,
+                         int(row_group_rows))
     created = not out.exists()
     out.mkdir(parents=True, exist_ok=True)
     with lock(out / LOCK, "catalog ingest"):

@@ -169,15 +169,32 @@ class CatalogStore:
 
     # ------------------------------------------------------------ queries
 
-    def _ranges(self, localization, level, pixels, order):
-        """Merged ``_healpix_29`` ranges of the region, or None for the whole sky."""
+    def _ranges(self, localization, level, pixels, order, volume=False):
+        """Merged ``_healpix_29`` ranges of the region, or None for the whole sky.
+
+        With ``volume``, also the region's cells as sorted, disjoint ranges
+        ``(lo, hi)`` with their distance intervals ``(r_lo, r_hi)`` (Mpc).
+        """
         if localization is not None and pixels is not None:
             raise ValueError("give a localization or pixels, not both")
+        if volume and localization is None:
+            raise ValueError("volume=True needs a localization")
         if localization is not None:
-            mask = localization.credible_area_cells(level)
-            cell_order = localization.order[mask].astype(np.int64)
-            ipix = localization.uniq[mask] - (4 << 2 * cell_order)
-            return L.merge_ranges(*L.pixel_ranges(cell_order, ipix))
+            if volume:
+                if not localization.is_3d:
+                    raise PisoError(f"{localization.path}: a 2D sky map has no credible volume; "
+                                    "query its credible area with a distance range instead")
+                cells, r_lo, r_hi = localization.credible_intervals(level)
+            else:
+                cells = np.flatnonzero(localization.credible_area_cells(level))
+            cell_order = localization.order[cells].astype(np.int64)
+            ipix = localization.uniq[cells] - (4 << 2 * cell_order)
+            lo, hi = L.pixel_ranges(cell_order, ipix)
+            merged = L.merge_ranges(lo, hi)
+            if not volume:
+                return merged, None
+            sort = np.argsort(lo, kind="stable")
+            return merged, (lo[sort], hi[sort], r_lo[sort], r_hi[sort])
         if pixels is not None:
             if order is None:
                 raise ValueError("pixels need their HEALPix order (order=...)")
@@ -187,12 +204,12 @@ class CatalogStore:
                 raise ValueError(f"order must be in [0, {L.INDEX_ORDER}], not {order}")
             if pixels.size and (pixels.min() < 0 or pixels.max() >= 12 << 2 * order):
                 raise ValueError(f"NESTED pixels at order {order} are 0 to {(12 << 2 * order) - 1}")
-            return L.merge_ranges(*L.pixel_ranges(order, pixels))
-        return None
+            return L.merge_ranges(*L.pixel_ranges(order, pixels)), None
+        return None, None
 
-    def partitions_for(self, localization=None, *, level=0.99, pixels=None, order=None):
-        """Relative paths of the partition files a query of this region reads."""
-        ranges = self._ranges(localization, level, pixels, order)
+    def partitions_for(self, localization=None, *, level=0.99, pixels=None, order=None, volume=False):
+        """Relative paths of the partition files a query of this region may read."""
+        ranges, _ = self._ranges(localization, level, pixels, order, volume)
         return [L.partition_path(o, p) for o, p in zip(*self._touched(ranges))]
 
     def _touched(self, ranges):
@@ -201,9 +218,16 @@ class CatalogStore:
         hit = L.overlaps(*ranges, self._lo, self._hi - 1)
         return self._order[hit], self._pixel[hit]
 
-    def query(self, localization=None, *, level=0.99, pixels=None, order=None, distance_range=None,
-              extra=()) -> GalaxyCatalog:
-        """The galaxies in a sky region and distance range.
+    def query(self, localization=None, *, level=0.99, volume=False, pixels=None, order=None,
+              distance_range=None, columns=None, extra=()) -> GalaxyCatalog:
+        """The galaxies in a sky region (or credible volume) and distance range.
+
+        Only the row groups that can hold a galaxy of the region are read: those
+        whose ``_healpix_29`` range meets the region and whose distance range
+        meets the distance range, or with ``volume``, the distance intervals of
+        the region's cells in that sky range (rows of a layout-2 store are sorted
+        by distance, so a row group is a distance slab). The exact cut is then
+        made on the rows read.
 
         Parameters
         ----------
@@ -211,13 +235,22 @@ class CatalogStore:
             Take the cells of its ``level`` credible area
             (:meth:`~piso.localization.Localization.credible_area_cells`).
         level : float
-            Credible level of the area, with ``localization``.
+            Credible level of the area (or volume), with ``localization``.
+        volume : bool
+            Instead of the credible area, the galaxies inside the ``level``
+            credible volume of a 3D map (dP/dV >= its threshold, as
+            :meth:`~piso.localization.Localization.in_credible_volume`).
         pixels : array_like of int, optional
             NESTED HEALPix pixels at ``order``, instead of a localization.
         order : int, optional
             The order of ``pixels``.
         distance_range : (float, float) or `~astropy.units.Quantity`, optional
             Keep galaxies with min <= d_L <= max (Mpc).
+        columns : sequence of str, optional
+            Read only these stored columns besides ``id``, ``ra``, ``dec`` and
+            ``distance`` (e.g. ``("mass",)`` for a plan weighted by stellar mass);
+            core fields not read are NaN and ``extra`` holds only the extras named
+            here or in ``extra``. Default: every column the source's reader gives.
         extra : sequence of str
             More stored columns to return in ``GalaxyCatalog.extra`` (e.g.
             ``"distance_err"``, ``"mag_w1"`` for GLADE+).
@@ -229,45 +262,101 @@ class CatalogStore:
             :func:`~piso.catalogs.read_glade_plus`), rows in input order. With
             neither a localization nor pixels, the whole sky.
         """
-        ranges = self._ranges(localization, level, pixels, order)
-        d_lo = d_hi = None
+        ranges, cells = self._ranges(localization, level, pixels, order, volume)
+        d_lo, d_hi = -np.inf, np.inf
         if distance_range is not None:
-            d_lo, d_hi = u.Quantity(distance_range, u.Mpc).to_value(u.Mpc)
-        names = list(self.manifest["extra"]) + [e for e in extra if e not in self.manifest["extra"]]
-        missing = [e for e in names if e not in self.manifest["columns"]]
+            d_lo, d_hi = (float(x) for x in u.Quantity(distance_range, u.Mpc).to_value(u.Mpc))
+        core = [name for name, _ in L.CORE]
+        if columns is None:
+            names = list(self.manifest["extra"]) + [e for e in extra if e not in self.manifest["extra"]]
+            wanted = core
+        else:
+            columns = [columns] if isinstance(columns, str) else list(columns)
+            names = [c for c in dict.fromkeys(list(columns) + list(extra)) if c not in core]
+            wanted = [c for c in core if c in ("id", "ra", "dec", "distance") or c in columns]
+        missing = [e for e in names + wanted if e not in self.manifest["columns"]]
         if missing:
             raise PisoError(f"{self.path}: no stored column(s) {missing}; columns are {list(self.manifest['columns'])}")
-        columns = [L.INDEX_COLUMN, L.ROW_COLUMN] + [name for name, _ in L.CORE] + names
+        read = [L.INDEX_COLUMN, L.ROW_COLUMN] + wanted + names
+        d_cut = distance_range is not None or cells is not None
         tables = []
         for o, p in zip(*self._touched(ranges)):
             pf = _open_partition(self.path / L.DATASET / L.partition_path(o, p))
-            groups = range(pf.metadata.num_row_groups)
-            if ranges is not None:
-                stats = [pf.metadata.row_group(g).column(0).statistics for g in groups]
-                lo = np.array([s.min for s in stats], np.int64)
-                hi = np.array([s.max for s in stats], np.int64)
-                groups = np.flatnonzero(L.overlaps(*ranges, lo, hi)).tolist()
+            groups = _row_groups(pf, ranges, cells, (d_lo, d_hi) if d_cut else None)
             if not groups:
                 continue
-            table = pf.read_row_groups(groups, columns=columns)
+            table = pf.read_row_groups(groups, columns=read)
             keep = np.ones(table.num_rows, bool)
             if ranges is not None:
                 keep &= L.inside(table[L.INDEX_COLUMN].to_numpy(), *ranges)
-            if d_lo is not None:
+            if d_cut:
                 distance = table["distance"].to_numpy()
                 with np.errstate(invalid="ignore"):
                     keep &= (distance >= d_lo) & (distance <= d_hi)
+                if cells is not None:
+                    sub = np.flatnonzero(keep)
+                    keep[sub] = localization.in_credible_volume(table["ra"].to_numpy()[sub],
+                                                                table["dec"].to_numpy()[sub],
+                                                                distance[sub], level)
             tables.append(table.filter(pa.array(keep)) if not keep.all() else table)
         if tables:
             table = pa.concat_tables(tables)
         else:
             schema = pq.read_schema(self.path / L.DATASET / "_common_metadata")
-            table = schema.empty_table().select(columns)
+            table = schema.empty_table().select(read)
         # input order; permuting numpy arrays is much faster than an Arrow take
         perm = np.argsort(table[L.ROW_COLUMN].to_numpy(), kind="stable")
+        nan = np.full(len(perm), np.nan)
         return GalaxyCatalog(
-            **{L.CORE_FIELDS[name]: _to_numpy(table[name])[perm] for name, _ in L.CORE},
+            **{L.CORE_FIELDS[name]: _to_numpy(table[name])[perm] if name in wanted else nan for name in core},
             source=str(self.path),
             name=self.name,
             extra={name: _to_numpy(table[name])[perm] for name in names},
         )
+
+
+def _statistics(pf, name, dtype):
+    """Per row group: (min, max) of a column, whether they are known, and whether it is all null."""
+    md = pf.metadata
+    i = pf.schema_arrow.get_field_index(name)
+    n = md.num_row_groups
+    lo, hi = np.zeros(n, dtype), np.zeros(n, dtype)
+    known, empty = np.zeros(n, bool), np.zeros(n, bool)
+    for g in range(n):
+        group = md.row_group(g)
+        s = group.column(i).statistics
+        if s is None:
+            continue
+        if s.has_min_max:
+            lo[g], hi[g], known[g] = s.min, s.max, True
+        elif s.has_null_count and s.null_count == group.num_rows:
+            empty[g] = True
+    return lo, hi, known, empty
+
+
+def _row_groups(pf, ranges, cells, drange):
+    """Row groups of a partition file that may hold a galaxy of the query (list of int)."""
+    n = pf.metadata.num_row_groups
+    ok = np.ones(n, bool)
+    if ranges is not None:
+        lo, hi, sky_known, _ = _statistics(pf, L.INDEX_COLUMN, np.int64)
+        ok[sky_known] = L.overlaps(*ranges, lo[sky_known], hi[sky_known])
+    if drange is not None:
+        d_min, d_max, known, empty = _statistics(pf, "distance", np.float64)
+        ok &= ~empty  # rows without a distance never pass a distance cut
+        want_lo, want_hi = np.full(n, drange[0]), np.full(n, drange[1])
+        if cells is not None:  # the distance envelope of the region's cells in each group's sky range
+            c_lo, c_hi, r_lo, r_hi = cells
+            a = np.where(sky_known, np.searchsorted(c_hi, lo, side="right"), 0)
+            b = np.where(sky_known, np.searchsorted(c_lo, hi, side="right"), c_lo.size)
+            ok &= b > a
+            if ok.any():
+                idx = np.stack([a[ok], b[ok]], axis=1).ravel()
+                envelope_lo = np.minimum.reduceat(np.append(r_lo, np.inf), idx)[::2]
+                envelope_hi = np.maximum.reduceat(np.append(r_hi, -np.inf), idx)[::2]
+                # the exact cut is dP/dV >= threshold: widen by a rounding margin
+                margin = 1e-9 * np.maximum(envelope_hi, 1.0)
+                want_lo[ok] = np.maximum(want_lo[ok], envelope_lo - margin)
+                want_hi[ok] = np.minimum(want_hi[ok], envelope_hi + margin)
+        ok[known] &= (d_max[known] >= want_lo[known]) & (d_min[known] <= want_hi[known])
+    return np.flatnonzero(ok).tolist()

@@ -83,7 +83,9 @@ def test_hats_layout(synthetic):
     assert metadata.num_rows == info.rows
     for rel, table in store_tables(path).items():
         index = table["_healpix_29"].to_numpy()
-        assert np.all(np.diff(index) >= 0), rel  # sorted for pruning inside the file
+        # layout 2: sorted by (distance, _healpix_29, _row), so a row group is a distance slab
+        keys = [table[k].to_numpy() for k in ("_row", "_healpix_29", "distance")]
+        np.testing.assert_array_equal(np.lexsort(keys), np.arange(table.num_rows), err_msg=rel)
         order, pixel = (int(part.split("=")[1].split(".")[0]) for part in rel.split("/")[::2])
         assert np.all(index >> 2 * (29 - order) == pixel), rel
         assert table.schema.field("ra").metadata[b"unit"] == b"deg"
