@@ -99,8 +99,10 @@ def open_store(path_or_name) -> "CatalogStore":
     except (OSError, ValueError) as exc:
         raise PisoError(f"{path}: unreadable store manifest {L.MANIFEST} ({exc})") from None
     if manifest.get("format") != L.FORMAT_NAME or manifest.get("format_version", 0) > L.FORMAT_VERSION:
-        raise PisoError(f"{path}: not a catalog store this piso can read (format {manifest.get('format')!r} "
-                        f"version {manifest.get('format_version')!r}); ingest it again")
+        source = manifest.get("source", "SOURCE")
+        raise PisoError(f"{path}: not a catalog store this piso can read (format {manifest.get('format')!r}, "
+                        f"layout version {manifest.get('format_version')!r}; this piso reads 1 to "
+                        f"{L.FORMAT_VERSION}); ingest it again: piso catalog ingest {source} --out {path} --force")
     return CatalogStore(path, manifest)
 
 
@@ -120,6 +122,9 @@ class CatalogStore:
 
     manifest: dict = field(repr=False)
     """Contents of ``piso_store.json``: source, counts, units, partitions."""
+
+    last_query: dict = field(default=None, init=False, repr=False)
+    """What the last :meth:`query` read: ``files`` opened, ``row_groups`` and ``rows_read``."""
 
     def __post_init__(self):
         self.path = Path(self.path)
@@ -280,12 +285,16 @@ class CatalogStore:
         read = [L.INDEX_COLUMN, L.ROW_COLUMN] + wanted + names
         d_cut = distance_range is not None or cells is not None
         tables = []
+        stats = self.last_query = {"files": 0, "row_groups": 0, "rows_read": 0}
         for o, p in zip(*self._touched(ranges)):
             pf = _open_partition(self.path / L.DATASET / L.partition_path(o, p))
             groups = _row_groups(pf, ranges, cells, (d_lo, d_hi) if d_cut else None)
+            stats["files"] += 1
             if not groups:
                 continue
             table = pf.read_row_groups(groups, columns=read)
+            stats["row_groups"] += len(groups)
+            stats["rows_read"] += table.num_rows
             keep = np.ones(table.num_rows, bool)
             if ranges is not None:
                 keep &= L.inside(table[L.INDEX_COLUMN].to_numpy(), *ranges)

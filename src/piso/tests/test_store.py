@@ -289,3 +289,135 @@ def test_planner_with_a_store_equals_the_same_galaxies_from_a_table(tmp_path, sk
     store = open_store(tmp_path / "store")
     assert set(galaxies.id) <= set(full.id)
     assert store.info()["rows"] == len(full)
+
+
+# ------------------------------------------------------------------ issue 12: distance pushdown
+
+
+@pytest.fixture(scope="module")
+def layouts(synthetic, tmp_path_factory):
+    """The synthetic source in the old layout (1: rows by sky index) and in layout 2 with small
+    row groups (256 rows: many distance slabs per partition)."""
+    source, _, _, want = synthetic
+    tmp = tmp_path_factory.mktemp("layouts")
+    stores = {}
+    for layout in (1, 2):
+        ingest(source, tmp / f"l{layout}", max_rows=3000, chunk_rows=10_000, progress=False, layout=layout,
+               row_group_rows=256 if layout == 2 else 16_384)
+        stores[layout] = open_store(tmp / f"l{layout}")
+    return stores, want
+
+
+@pytest.fixture(scope="module")
+def maps(skymaps):
+    from piso.localization import Localization
+
+    return {name: Localization.read(skymaps / name)
+            for name in ("S230518hbayestar.multiorder.fits", "S190425z_bayestar.fits.gz")}
+
+
+def test_layout_versions(layouts):
+    stores, _ = layouts
+    assert stores[1].manifest["format_version"] == 1 and stores[2].manifest["format_version"] == 2
+    assert stores[2].manifest["row_order"] == ["distance", "_healpix_29", "_row"]
+    for rel, table in store_tables(stores[2].path).items():
+        groups = pq.ParquetFile(stores[2].path / "dataset" / rel).metadata
+        assert all(groups.row_group(g).num_rows <= 256 for g in range(groups.num_row_groups))
+
+
+@pytest.mark.parametrize("level", [0.5, 0.9, 0.99])
+def test_volume_query_is_the_credible_volume_in_both_layouts(layouts, maps, level):
+    """The pushed-down volume query returns exactly the galaxies with dP/dV >= the threshold,
+    in input order, whatever the layout; layout 2 reads fewer rows."""
+    stores, want = layouts
+    for loc in maps.values():
+        inside = loc.in_credible_volume(want.ra_deg, want.dec_deg, want.distance_mpc, level)
+        assert inside.sum() > 5
+        got = {k: store.query(loc, level=level, volume=True) for k, store in stores.items()}
+        read = {k: store.last_query["rows_read"] for k, store in stores.items()}
+        for k in stores:
+            assert_same_catalog(got[k], want.select(inside))
+        assert read[2] < read[1] / 3, read  # whole distance slabs skipped
+
+
+def test_area_and_distance_range_query_same_in_both_layouts(layouts, maps):
+    stores, want = layouts
+    loc = maps["S190425z_bayestar.fits.gz"]
+    inside = loc.in_credible_area(want.ra_deg, want.dec_deg, 0.9)
+    near = inside & (want.distance_mpc >= 80) & (want.distance_mpc <= 250)
+    for store in stores.values():
+        assert_same_catalog(store.query(loc, level=0.9), want.select(inside))
+        assert_same_catalog(store.query(loc, level=0.9, distance_range=(80, 250) * u.Mpc), want.select(near))
+    assert stores[2].last_query["rows_read"] < stores[1].last_query["rows_read"] / 3
+
+
+def test_query_reads_only_the_columns_asked_for(layouts, maps, monkeypatch):
+    stores, want = layouts
+    loc = maps["S230518hbayestar.multiorder.fits"]
+    full = stores[2].query(loc, level=0.9, volume=True)
+    read = []
+    real = pq.ParquetFile.read_row_groups
+    monkeypatch.setattr(pq.ParquetFile, "read_row_groups",
+                        lambda self, groups, columns=None, **kw: read.append(columns) or real(self, groups, columns, **kw))
+    slim = stores[2].query(loc, level=0.9, volume=True, columns=("mass",), extra=("distance_err",))
+    assert read and all(set(c) == {"_healpix_29", "_row", "id", "ra", "dec", "distance", "mass", "distance_err"}
+                        for c in read)
+    np.testing.assert_array_equal(slim.id, full.id)
+    for name in ("ra_deg", "dec_deg", "distance_mpc", "mass_msun"):
+        np.testing.assert_array_equal(getattr(slim, name), getattr(full, name))
+    assert np.isnan(slim.mag_b).all() and np.isnan(slim.sfr_msun_yr).all()
+    assert list(slim.extra) == ["distance_err"]
+    with pytest.raises(PisoError, match="no stored column"):
+        stores[2].query(loc, level=0.9, columns=("nope",))
+
+
+def test_volume_query_needs_a_3d_map(layouts, skymaps):
+    from piso.localization import Localization
+
+    stores, _ = layouts
+    flat = Localization.read(skymaps / "S200129m-3-Initial.fits.gz")  # PROB only
+    assert not flat.is_3d
+    with pytest.raises(PisoError, match="2D sky map has no credible volume"):
+        stores[2].query(flat, level=0.9, volume=True)
+
+
+def test_newer_store_layout_is_refused_with_a_hint(layouts, tmp_path):
+    import shutil
+
+    stores, _ = layouts
+    copy = tmp_path / "future"
+    shutil.copytree(stores[1].path, copy)
+    manifest = json.loads((copy / "piso_store.json").read_text())
+    manifest["format_version"] = 99
+    (copy / "piso_store.json").write_text(json.dumps(manifest))
+    with pytest.raises(PisoError, match="layout version 99.*piso catalog ingest"):
+        open_store(copy)
+
+
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(order=st.integers(0, 5), seed=st.integers(0, 2**32 - 1), n=st.integers(1, 40),
+       d=st.tuples(st.floats(0, 1100), st.floats(0, 1100)))
+def test_pixel_query_with_distance_range_is_brute_force(layouts, order, seed, n, d):
+    """Any region of NESTED pixels and any distance range: the query is the brute-force cut."""
+    stores, want = layouts
+    rng = np.random.default_rng(seed)
+    pixels = rng.choice(12 * 4**order, min(n, 12 * 4**order), replace=False)
+    d_lo, d_hi = sorted(d)
+    cell = hp.ang2pix(1 << order, want.ra_deg, want.dec_deg, nest=True, lonlat=True)
+    inside = np.isin(cell, pixels) & (want.distance_mpc >= d_lo) & (want.distance_mpc <= d_hi)
+    assert_same_catalog(stores[2].query(pixels=pixels, order=order, distance_range=(d_lo, d_hi)),
+                        want.select(inside))
+
+
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(level=st.floats(0.05, 0.999), which=st.sampled_from(["S230518hbayestar.multiorder.fits",
+                                                            "S190425z_bayestar.fits.gz"]))
+def test_volume_query_at_any_level_is_brute_force(layouts, maps, level, which):
+    stores, want = layouts
+    loc = maps[which]
+    inside = loc.in_credible_volume(want.ra_deg, want.dec_deg, want.distance_mpc, level)
+    assert_same_catalog(stores[2].query(loc, level=level, volume=True), want.select(inside))
