@@ -12,7 +12,10 @@ galaxies, rows sorted by ``_healpix_29``, with ``hats.properties``,
 ``lsdb.read_hats(STORE)`` opens it too. See :mod:`piso.catalogs._layout`.
 
 A query reads only the partition files that meet the region, and in them only
-the row groups whose ``_healpix_29`` range meets it.
+the row groups whose ``_healpix_29`` range meets it and whose distance range
+meets the query's (a distance range, or the credible volume's per-cell distance
+intervals): in a layout-2 store rows are sorted by distance, so a row group is a
+distance slab. Only the columns asked for are read.
 """
 
 import json
@@ -149,7 +152,7 @@ class CatalogStore:
         return dict(self.manifest["columns"])
 
     def info(self) -> dict:
-        """Summary: rows, columns (with units), sky coverage, distance range, source, dates.
+        """Summary: rows, columns (with units), sky coverage, distance range, source, dates, layout.
 
         ``sky_fraction`` is the fraction of the sky's order-8 pixels that hold at
         least one galaxy.
@@ -168,6 +171,8 @@ class CatalogStore:
             "source": m["source"],
             "created": m["created"],
             "piso_version": m["piso_version"],
+            "layout": m.get("format_version", 1),
+            "row_group_rows": m.get("row_group_rows"),
             "dropped": {k: v for k, v in m["counts"].items() if k != "lines"},
             "size_bytes": sum(f.stat().st_size for f in (self.path / L.DATASET).rglob("*") if f.is_file()),
         }

@@ -82,6 +82,10 @@ def print_info(info, out):
         ("distance", f"{d[0]:.3g} to {d[1]:.4g} Mpc" if d else "none"),
         ("dropped at ingest", dropped),
         ("size", f"{info['size_bytes'] / 1e6:.1f} MB"),
+        ("layout", f"{info.get('layout', 1)}" + (" (rows by sky index only: queries read every distance; "
+                                                 "ingest again with --force for distance pruning)"
+                                                 if info.get("layout", 1) < 2 else
+                                                 f" (row groups of {info.get('row_group_rows')} galaxies by distance)")),
         ("created", f"{info['created']} by piso {info['piso_version']}"),
     ]
     for key, value in rows:
