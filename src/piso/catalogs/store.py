@@ -32,9 +32,25 @@ from . import _layout as L
 from .ingest import StoreInfo, ingest
 from .model import GalaxyCatalog
 
-__all__ = ["CatalogStore", "StoreInfo", "ingest", "is_store", "open_store"]
+__all__ = ["CatalogStore", "StoreInfo", "columns_for_weight", "ingest", "is_store", "open_store"]
 
 GLADE_URL = "https://glade.elte.hu"
+
+
+#: Stored column each weight term reads (see :mod:`piso.weighting`).
+WEIGHT_COLUMNS = {"mass": "mass", "sfr": "sfr", "lum_b": "mag_b", "lum_k": "mag_k", "uniform": None}
+
+
+def columns_for_weight(scheme) -> tuple:
+    """The stored columns a plan weighted by ``scheme`` reads besides id, position and distance.
+
+    >>> columns_for_weight("2*sfr+1*mass")
+    ('sfr', 'mass')
+    """
+    from ..weighting import parse_scheme
+
+    names = (WEIGHT_COLUMNS[name] for _, name in parse_scheme(scheme))
+    return tuple(dict.fromkeys(n for n in names if n))
 
 
 def _open_partition(path):

@@ -421,3 +421,19 @@ def test_volume_query_at_any_level_is_brute_force(layouts, maps, level, which):
     loc = maps[which]
     inside = loc.in_credible_volume(want.ra_deg, want.dec_deg, want.distance_mpc, level)
     assert_same_catalog(stores[2].query(loc, level=level, volume=True), want.select(inside))
+
+
+@pytest.mark.parametrize("scheme", ["mass", "lum_k", "2*lum_b+1*mass", "uniform"])
+def test_columns_for_weight_give_the_same_probabilities(layouts, maps, scheme):
+    """A plan's galaxy probabilities from only the columns its weight needs equal those from every column."""
+    from piso.catalogs.store import columns_for_weight
+    from piso.weighting import galaxy_probabilities
+
+    stores, _ = layouts
+    loc = maps["S230518hbayestar.multiorder.fits"]
+    full = stores[2].query(loc, level=0.99, distance_range=(0, 700))
+    slim = stores[2].query(loc, level=0.99, distance_range=(0, 700), columns=columns_for_weight(scheme))
+    a = galaxy_probabilities(loc, full, scheme=scheme, level=0.9)
+    b = galaxy_probabilities(loc, slim, scheme=scheme, level=0.9)
+    np.testing.assert_array_equal(a.probability, b.probability)
+    np.testing.assert_array_equal(a.in_region, b.in_region)
