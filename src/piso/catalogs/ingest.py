@@ -860,6 +860,10 @@ def _ingest_locked(source, out, order, max_rows, chunk_rows, columns, format, pr
         journal = None
     elif journal is None and not _ours(out):
         raise PisoError(f"{out} exists and is not a piso catalog store; give a new or empty folder")
+    if journal is not None and isinstance(journal.get("identity"), dict) and "layout" not in journal["identity"]:
+        # an ingest started by a piso before layout 2: its shards do not depend on the layout, and
+        # queries prune by each row group's statistics whatever the row order, so it resumes as asked
+        journal["identity"].update(layout=identity["layout"], row_group_rows=identity["row_group_rows"])
     if journal is not None and journal.get("identity") != identity:
         if resume and not force:
             raise PisoError(

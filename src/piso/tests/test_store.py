@@ -437,3 +437,31 @@ def test_columns_for_weight_give_the_same_probabilities(layouts, maps, scheme):
     b = galaxy_probabilities(loc, slim, scheme=scheme, level=0.9)
     np.testing.assert_array_equal(a.probability, b.probability)
     np.testing.assert_array_equal(a.in_region, b.in_region)
+
+
+def test_ingest_started_before_layout_2_resumes(synthetic, tmp_path, monkeypatch):
+    """An unfinished ingest whose journal predates layout 2 resumes and gives the same galaxies."""
+    source, _, _, want = synthetic
+    out = tmp_path / "store"
+    real_write = ingest_module._write_shard
+    calls = []
+
+    def dying_write(*args):
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        calls.append(1)
+        return real_write(*args)
+
+    monkeypatch.setattr(ingest_module, "_write_shard", dying_write)
+    with pytest.raises(KeyboardInterrupt):
+        ingest(source, out, max_rows=3000, chunk_rows=10_000, progress=False)
+    path = out / ".ingest" / "journal.json"
+    journal = json.loads(path.read_text())
+    del journal["identity"]["layout"], journal["identity"]["row_group_rows"]
+    path.write_text(json.dumps(journal))
+    monkeypatch.setattr(ingest_module, "_write_shard", real_write)
+    info = ingest(source, out, max_rows=3000, chunk_rows=10_000, progress=False)
+    assert info.resumed_chunks == 2
+    store = open_store(out)
+    assert store.manifest["format_version"] == 2
+    assert_same_catalog(store.query(), want)
