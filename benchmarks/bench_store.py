@@ -109,6 +109,7 @@ def main(argv=None):
     parser.add_argument("--store", help="query this existing store (skip writing and ingesting)")
     parser.add_argument("--maps", nargs="*", help=f"maps to query (default: {' '.join(MAPS)})")
     parser.add_argument("--levels", type=float, nargs="*", default=[0.9, 0.99])
+    parser.add_argument("--kinds", nargs="*", help="queries to time (area, area+d, volume, vol,plan; default all)")
     parser.add_argument("--repeat", type=int, default=5, help="query repetitions (best and median reported)")
     parser.add_argument("--child", nargs=5, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
@@ -181,6 +182,8 @@ def main(argv=None):
                 loc = Localization.read(path)  # a fresh map: the first call computes its thresholds
                 area = float(loc.area(level).value)
                 for kind, fn in _queries(store, loc, level).items():
+                    if args.kinds and kind not in args.kinds:
+                        continue
                     galaxies, first, best, median, cpu = _timed(fn, args.repeat)
                     stats = getattr(store, "last_query", None) or {}
                     files = stats.get("files", len(store.partitions_for(loc, level=level)))
