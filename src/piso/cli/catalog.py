@@ -71,6 +71,7 @@ def print_info(info, out):
     d = info["distance_range_mpc"]
     cols = ", ".join(f"{k} [{v}]" if v else k for k, v in info["columns"].items() if not k.startswith("_"))
     dropped = ", ".join(f"{v} {k.replace('_', ' ')}" for k, v in info["dropped"].items() if v) or "none"
+    layout = info.get("layout", 1)
     rows = [
         ("store", info["path"]),
         ("catalog", f"{info['name']} from {info['source']}"),
@@ -82,10 +83,9 @@ def print_info(info, out):
         ("distance", f"{d[0]:.3g} to {d[1]:.4g} Mpc" if d else "none"),
         ("dropped at ingest", dropped),
         ("size", f"{info['size_bytes'] / 1e6:.1f} MB"),
-        ("layout", f"{info.get('layout', 1)}" + (" (rows by sky index only: queries read every distance; "
-                                                 "ingest again with --force for distance pruning)"
-                                                 if info.get("layout", 1) < 2 else
-                                                 f" (row groups of {info.get('row_group_rows')} galaxies by distance)")),
+        ("layout", f"{layout} (rows by sky index only: queries read every distance; ingest again with --force "
+                   "for distance pruning)" if layout < 2 else
+                   f"{layout} (row groups of {info.get('row_group_rows')} galaxies, sorted by distance)"),
         ("created", f"{info['created']} by piso {info['piso_version']}"),
     ]
     for key, value in rows:

@@ -255,6 +255,7 @@ def test_cli_catalog(catalogs, tmp_path, capsys):
     assert args.run(args) == 0
     text = capsys.readouterr().out
     assert "rows:              100" in text and "distance [Mpc]" in text and "sky coverage" in text
+    assert "layout:            2 (row groups of 4096 galaxies, sorted by distance)" in text
 
 
 def test_planner_with_a_store_equals_the_same_galaxies_from_a_table(tmp_path, skymaps):
@@ -357,8 +358,11 @@ def test_query_reads_only_the_columns_asked_for(layouts, maps, monkeypatch):
     full = stores[2].query(loc, level=0.9, volume=True)
     read = []
     real = pq.ParquetFile.read_row_groups
-    monkeypatch.setattr(pq.ParquetFile, "read_row_groups",
-                        lambda self, groups, columns=None, **kw: read.append(columns) or real(self, groups, columns, **kw))
+    def spy(self, groups, columns=None, **kw):
+        read.append(columns)
+        return real(self, groups, columns, **kw)
+
+    monkeypatch.setattr(pq.ParquetFile, "read_row_groups", spy)
     slim = stores[2].query(loc, level=0.9, volume=True, columns=("mass",), extra=("distance_err",))
     assert read and all(set(c) == {"_healpix_29", "_row", "id", "ra", "dec", "distance", "mass", "distance_err"}
                         for c in read)
