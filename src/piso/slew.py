@@ -21,6 +21,7 @@ arrival time if that matters).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import astropy.units as u
@@ -58,6 +59,14 @@ def axis_time(distance_deg, rate_deg_s, accel_deg_s2):
         trap = d / v + v / a
     t = np.where(d <= d_ramp, tri, trap)
     return t if t.ndim else float(t)
+
+
+def _axis_scalar(distance_deg, v, a):
+    """:func:`axis_time` of one float (rate and acceleration already checked)."""
+    d = abs(float(distance_deg))
+    if d <= v * v / a:
+        return 2.0 * math.sqrt(d / a)
+    return d / v + v / a
 
 
 def great_circle_deg(ra1, dec1, ra2, dec2):
@@ -153,11 +162,24 @@ class SlewModel:
         A move of exactly zero on both axes takes 0 s: no settle is charged
         when the antenna does not move (e.g. the same pointing twice).
         """
+        if isinstance(d_az, float) and isinstance(d_el, float):  # the timeline's hot path
+            return self.move_time_scalar(d_az, d_el)
         t_az = axis_time(d_az, self.az_rate, self.az_accel)
         t_el = axis_time(d_el, self.el_rate, self.el_accel)
         moving = (np.asarray(d_az) != 0) | (np.asarray(d_el) != 0)
         t = np.where(moving, self.settle + np.maximum(t_az, t_el), 0.0)
         return t if t.ndim else float(t)
+
+    def move_time_scalar(self, d_az, d_el):
+        """:meth:`move_time` of one move (plain floats, no numpy): the same IEEE operations.
+
+        The timeline times thousands of single moves; numpy's per-call overhead is most
+        of their cost there.
+        """
+        if d_az == 0 and d_el == 0:
+            return 0.0
+        return self.settle + max(_axis_scalar(d_az, self.az_rate, self.az_accel),
+                                 _axis_scalar(d_el, self.el_rate, self.el_accel))
 
     def unwrap(self, az_from, az_to):
         """The azimuth ``az_to + 360 k`` within the wrap limits nearest ``az_from``.

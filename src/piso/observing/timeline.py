@@ -22,13 +22,14 @@ scans are timed one after another by the caller (targets only in
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
 from astropy.time import Time, TimeDelta
 
 from ..slew import great_circle_deg
-from ..visibility import _azimuth, _elevation, _quiet_iers, altaz, hour_angle
+from ..visibility import _apparent, _azimuth, _elevation, _local_era, _quiet_iers, _reference_time, hour_angle
 from .scans import Scan
 
 __all__ = ["Sky", "Antenna", "time_scan", "make_scans", "iso", "SETS", "BUDGET", "NOT_UP", "SIDEREAL_RATE"]
@@ -46,6 +47,13 @@ class Sky:
     def __init__(self, tel, ra, dec, start):
         self.lat = tel.location.lat.deg
         self.ha0, self.dec = hour_angle(tel, ra, dec, start)
+        self._keys = None
+
+    def key(self, k):
+        """What the position of source ``k`` depends on (for :func:`time_scan`'s memo)."""
+        if self._keys is None:
+            self._keys = list(zip(self.ha0.tolist(), self.dec.tolist()))
+        return self._keys[k]
 
     def __call__(self, k, t_s):
         ha = self.ha0[k] + SIDEREAL_RATE * np.asarray(t_s, float)
@@ -62,6 +70,8 @@ class Antenna:
 
     def __init__(self, model):
         self.m = model
+        self.memo = {}
+        """Timed scans by (source position, time, antenna position, exposure, release)."""
         self.mid = 0.5 * (model.az_min + model.az_max) if np.isfinite(model.az_min) else 0.0
 
     def approach(self, az_track, el0, cur, slack=0.0):
@@ -72,26 +82,34 @@ class Antenna:
         within the wrap limits. ``slack`` (seconds the antenna would wait anyway): a side
         whose slew fits in it is as good as the fastest, and the shortest move among those
         is taken (no unwind when waiting hides the slew).
+
+        Plain floats (the same operations as numpy would do, a few values): this runs
+        thousands of times per block.
         """
         m = self.m
-        steps = np.concatenate([[0.0], np.cumsum(wrap_delta(az_track[:-1], az_track[1:]))])
-        lo, hi = steps.min(), steps.max()
-        base = az_track[0] % 360.0
-        cands = base + 360.0 * np.arange(-3, 4)
-        if np.isfinite(m.az_min):
-            ok = (cands + lo >= m.az_min - 1e-9) & (cands + hi <= m.az_max + 1e-9)
-            if not ok.any():  # the track is longer than the wrap allows: nearest side
-                ok = (cands >= m.az_min) & (cands <= m.az_max)
-            cands = cands[ok]
+        az = az_track.tolist() if isinstance(az_track, np.ndarray) else [float(a) for a in az_track]
+        s = lo = hi = 0.0
+        for a, b in zip(az[:-1], az[1:]):
+            s += (b - a + 180.0) % 360.0 - 180.0
+            lo, hi = min(lo, s), max(hi, s)
+        base = az[0] % 360.0
+        cands = [base + 360.0 * j for j in range(-3, 4)]
+        if m.az_min > -math.inf:
+            lo_lim, hi_lim = m.az_min - 1e-9, m.az_max + 1e-9
+            ok = [c for c in cands if c + lo >= lo_lim and c + hi <= hi_lim]
+            if not ok:  # the track is longer than the wrap allows: nearest side
+                ok = [c for c in cands if m.az_min <= c <= m.az_max]
+            cands = ok
         if cur is None:
-            az0 = cands[np.argmin(np.abs(cands - self.mid))]
-            return float(az0), float(az0 + steps[-1]), 0.0
-        t = np.atleast_1d(m.move_time(cands - cur[0], el0 - cur[1]))
-        i = int(np.argmin(t))
+            az0 = min(cands, key=lambda c: abs(c - self.mid))
+            return float(az0), float(az0 + s), 0.0
+        c_az, d_el = float(cur[0]), float(el0) - float(cur[1])
+        t = [m.move_time_scalar(c - c_az, d_el) for c in cands]
+        i = min(range(len(t)), key=t.__getitem__)
         if slack > 0:
-            hidden = np.flatnonzero(t <= max(slack, t[i]) + 1e-9)
-            i = int(hidden[np.argmin(np.abs(cands[hidden] - cur[0]))])
-        return float(cands[i]), float(cands[i] + steps[-1]), float(t[i])
+            lim = max(slack, t[i]) + 1e-9
+            i = min((j for j in range(len(t)) if t[j] <= lim), key=lambda j: abs(cands[j] - c_az))
+        return float(cands[i]), float(cands[i] + s), float(t[i])
 
 
 def time_scan(k, t, cur, sky, antenna, exposure, release):
@@ -99,12 +117,34 @@ def time_scan(k, t, cur, sky, antenna, exposure, release):
 
     Returns a dict with ``begin``, ``slew``, ``wait`` (whole seconds when ``t`` is),
     ``az_start``, ``el_start``, ``az_end``, ``el_end`` (unwrapped azimuths).
+
+    A scan is a function of where the source is (its hour angle at the block start and
+    declination), where the antenna is, ``t``, ``exposure`` and ``release``: the answer is
+    kept in ``antenna`` for those values (a block is re-timed many times, after every
+    cut and for every calibrator tried, mostly from the same states).
     """
+    key = (sky.lat, sky.key(k), t, cur, exposure, release)
+    memo = antenna.memo
+    got = memo.get(key)
+    if got is None:
+        got = memo[key] = _time_scan(k, t, cur, sky, antenna, exposure, release)
+    return dict(got)
+
+
+@functools.lru_cache(maxsize=4096)
+def _track_offsets(exposure, n_track):
+    out = np.linspace(0.0, exposure, n_track)
+    out.flags.writeable = False
+    return out
+
+
+def _time_scan(k, t, cur, sky, antenna, exposure, release):
     n_track = int(max(2, np.ceil(exposure / 60.0) + 1))  # a sample a minute at least
     release = math.ceil(release - 1e-6) if np.isfinite(release) else release
     begin = max(t, release)
+    offsets = _track_offsets(float(exposure), n_track)
     for _ in range(5):
-        az, el = sky(k, begin + np.linspace(0.0, exposure, n_track))
+        az, el = sky(k, begin + offsets)
         az0u, az1u, slew = antenna.approach(az, el[0], cur, slack=max(0.0, release - t))
         slew = float(math.ceil(slew - 1e-6))
         new_begin = max(t + slew, release)
@@ -120,6 +160,13 @@ def iso(t):
     t = Time(t).utc
     t.precision = 3
     return t.isot
+
+
+def iso_all(t):
+    """:func:`iso` of every element of an array Time, in one conversion (a list of str)."""
+    t = Time(t).utc
+    t.precision = 3
+    return [str(x) for x in np.atleast_1d(t.isot)]
 
 
 def make_scans(raw, units, tel, start, set_s):
@@ -151,8 +198,13 @@ def make_scans(raw, units, tel, start, set_s):
     slew_deg = np.zeros(ks.size)
     if ks.size > 1:
         slew_deg[1:] = great_circle_deg(ra[:-1], dec[:-1], ra[1:], dec[1:])
-    start_iso = [iso(x) for x in t_start]
-    stop_iso = [iso(x) for x in t_stop]
+    start_iso, stop_iso = iso_all(t_start), iso_all(t_stop)
+    # set times: one Time for all of them (the same strings as iso() of each)
+    set_k = np.asarray(set_s, float)[ks]
+    fin = np.isfinite(set_k)
+    set_iso = np.full(ks.size, "", dtype=object)
+    if fin.any():
+        set_iso[fin] = iso_all(start + TimeDelta(set_k[fin], format="sec"))
     out = []
     seen = {}  # parts are numbered in observing order
     for i, (s, k) in enumerate(zip(raw, ks)):
@@ -162,8 +214,7 @@ def make_scans(raw, units, tel, start, set_s):
         else:
             part = 1
         extra = dict(un.get("extra", {}))
-        st = set_s[k]
-        extra["set_utc"] = "" if not np.isfinite(st) else iso(start + TimeDelta(float(st), format="sec"))
+        extra["set_utc"] = set_iso[i]
         if "phase_cal" in s:
             c = units[s["phase_cal"]]
             extra["phase_calibrator"] = c["name"]
@@ -184,12 +235,20 @@ def make_scans(raw, units, tel, start, set_s):
 
 
 def _altaz_pairs(tel, ra, dec, times, chunk=256):
-    """:func:`~piso.visibility.altaz` of target i at time i (diagonal, in chunks)."""
+    """:func:`~piso.visibility.altaz` of target i at time i (the diagonal of its matrix).
+
+    In chunks of ``chunk`` scans, each with its apparent places at the chunk's middle
+    time as :func:`~piso.visibility.hour_angle` takes them; only the diagonal is computed.
+    """
     az = np.empty(ra.size)
     el = np.empty(ra.size)
+    lat = tel.location.lat.deg
     for a in range(0, ra.size, chunk):
         b = min(a + chunk, ra.size)
-        A, E = altaz(tel, ra[a:b], dec[a:b], times[a:b])
-        az[a:b] = np.diagonal(A)
-        el[a:b] = np.diagonal(E)
+        t = times[a:b]
+        ra_app, dec_app = _apparent(ra[a:b], dec[a:b], _reference_time(t))
+        era = _local_era(tel, t)
+        ha = (era - ra_app + 180.0) % 360.0 - 180.0
+        az[a:b] = _azimuth(lat, dec_app, ha)
+        el[a:b] = _elevation(lat, dec_app, ha)
     return az, el
