@@ -36,6 +36,10 @@ __all__ = ["Sky", "Antenna", "time_scan", "make_scans", "iso", "SETS", "BUDGET",
 
 from ..visibility import SIDEREAL_RATE  # noqa: E402
 
+MEMO = True
+"""Whether an :class:`Antenna` keeps the scans :func:`time_scan` timed (False: time every
+scan again; the same results, for the tests)."""
+
 SETS = "sets before it can be observed"
 BUDGET = "budget spent"
 NOT_UP = "unobservable: not up at start"
@@ -68,10 +72,10 @@ def wrap_delta(a, b):
 class Antenna:
     """Choose the cable-wrap side and time the slews along the timeline."""
 
-    def __init__(self, model):
+    def __init__(self, model, memo=None):
         self.m = model
-        self.memo = {}
-        """Timed scans by (source position, time, antenna position, exposure, release)."""
+        self.memo = {} if (MEMO if memo is None else memo) else None
+        """Timed scans by (source position, time, antenna position, exposure, release), or None."""
         self.mid = 0.5 * (model.az_min + model.az_max) if np.isfinite(model.az_min) else 0.0
 
     def approach(self, az_track, el0, cur, slack=0.0):
@@ -123,8 +127,10 @@ def time_scan(k, t, cur, sky, antenna, exposure, release):
     kept in ``antenna`` for those values (a block is re-timed many times, after every
     cut and for every calibrator tried, mostly from the same states).
     """
-    key = (sky.lat, sky.key(k), t, cur, exposure, release)
     memo = antenna.memo
+    if memo is None:
+        return _time_scan(k, t, cur, sky, antenna, exposure, release)
+    key = (sky.lat, sky.key(k), t, cur, exposure, release)
     got = memo.get(key)
     if got is None:
         got = memo[key] = _time_scan(k, t, cur, sky, antenna, exposure, release)

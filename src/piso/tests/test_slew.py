@@ -180,3 +180,16 @@ def test_great_circle_symmetric_triangle(r1, d1, r2, d2, r3, d3):
     assert a == pytest.approx(great_circle_deg(r2, d2, r1, d1), abs=1e-9)
     assert 0 <= a <= 180
     assert a <= great_circle_deg(r1, d1, r3, d3) + great_circle_deg(r3, d3, r2, d2) + 1e-9
+
+
+# --- the timeline's scalar fast path (issue 12) ----------------------------------------
+
+@FAST
+@given(st.floats(-720, 720), st.floats(-90, 90), st.sampled_from(["vla", "meerkat", "atca", "ugmrt"]))
+def test_scalar_move_time_is_the_array_one(d_az, d_el, name):
+    """move_time_scalar gives bit for bit what the array path gives (the same IEEE operations)."""
+    m = get_telescope(name).slew_model()
+    ref = m.move_time(np.array([d_az, 0.0]), np.array([d_el, 0.0]))
+    assert m.move_time_scalar(d_az, d_el) == ref[0]
+    assert m.move_time(float(d_az), float(d_el)) == ref[0]
+    assert m.move_time_scalar(0.0, 0.0) == ref[1] == 0.0
