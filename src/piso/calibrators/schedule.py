@@ -324,17 +324,10 @@ class _BlockCals:
     def __init__(self, tel, cs, freq, start, end, horizon):
         self.tel, self.cs, self.freq, self.start, self.end, self.horizon = tel, cs, freq, start, end, horizon
         self._times, self._fb = {}, None
-        if cs.phase_calibrator:
-            c = find_calibrator(tel, cs.phase_calibrator, cs.band)
-            cand = _pack([c], [_record_flux(c, cs.band, freq)], ["forced"])
-            self.max_sep = 180.0
-        else:
-            cand = phase_candidates(tel, cs, freq)
-            self.max_sep = cs.max_separation_deg
+        cand, self.max_sep, self.fluxc = _candidates(tel, cs, freq)
         self.cand = self._observable(cand)
         if cs.phase_calibrator and not len(self.cand.cals):
             raise PisoError(f"calibrators: phase calibrator {cs.phase_calibrator!r} is not observable in the block")
-        self.fluxc = flux_candidates(tel, cs) if cs.flux_at != "none" else []
 
     def _observable(self, pc):
         from ..visibility import observable_window
@@ -373,6 +366,37 @@ class _BlockCals:
                 self._times[id(c)] = (float(r), float(st))
         t = np.array([self._times[id(c)] for c in cals], float).reshape(-1, 2)
         return t[:, 0].copy(), t[:, 1].copy()
+
+
+_CAND_CACHE = {}
+"""Phase and flux calibrator candidates per telescope, settings and frequency (any block)."""
+
+
+def _tel_key(tel):
+    return (tel.name, repr(tel.location), repr(getattr(tel, "elevation_limit", None)),
+            repr(getattr(tel, "dec_min", None)), repr(getattr(tel, "dec_max", None)))
+
+
+def _candidates(tel, cs, freq):
+    """``(phase candidates, their largest separation, flux candidates)`` before the block's windows.
+
+    The same for every block of a telescope, settings and frequency: kept (a plan times
+    blocks of several lengths, e.g. without its end for the cut by value).
+    """
+    key = _tel_key(tel) + (repr(cs), freq)
+    got = _CAND_CACHE.get(key)
+    if got is None:
+        if cs.phase_calibrator:
+            c = find_calibrator(tel, cs.phase_calibrator, cs.band)
+            got = (_pack([c], [_record_flux(c, cs.band, freq)], ["forced"]), 180.0)
+        else:
+            got = (phase_candidates(tel, cs, freq), cs.max_separation_deg)
+        got += (flux_candidates(tel, cs) if cs.flux_at != "none" else [],)
+        if len(_CAND_CACHE) >= 8:
+            _CAND_CACHE.pop(next(iter(_CAND_CACHE)))
+        _CAND_CACHE[key] = got
+    cand, max_sep, fluxc = got
+    return cand, max_sep, list(fluxc)
 
 
 def _block_calibrators(tel, cs, freq, start, end, horizon):
