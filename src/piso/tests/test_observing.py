@@ -363,3 +363,4 @@ def test_calibrator_cache_gives_the_same_block():
     warm = schedule_plan(plan, VLA, sset, budget_s=budget)
     key = lambda p: [(x.name, x.kind, x.start_utc, x.stop_utc, x.slew_s) for x in p.scans]  # noqa: E731
     assert key(cold) == key(warm) and any(x.kind == "phase" for x in cold.scans)
+
