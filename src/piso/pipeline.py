@@ -21,6 +21,7 @@ from .plan import Plan, Pointing
 from .planner import METHODS, Problem, plan_piso, plan_ranked
 
 __all__ = ["PlanRequest", "Inputs", "prepare", "run", "observe", "resolve_start", "observable_probability",
+           "start_lead_s",
            "make_plans",
            "example_paths", "footprint_probability"]
 
@@ -331,21 +332,13 @@ AUTO_STEP_S = 900.0
 """Step of the ``--start auto`` search over the next 24 h."""
 
 
-def observable_probability(inputs, offsets_s, now, *, per_galaxy=False, weighted=False):
-    """Probability of the region observable in a block starting ``offsets_s`` after ``now``.
-
-    A galaxy counts when it is above the elevation limit (and inside the declination
-    limits) for at least its own on-axis time (at least the shortest scan) within the
-    block: its first window in the block, from the hour angle at ``now`` advanced at the
-    sidereal rate. The Sun is not considered here (:func:`observe` removes what is too
-    close to it). Vectorised over galaxies and starts. ``weighted``: each galaxy counts with
-    the share of the block it is up (probability x time, what a block can spend on it).
-    """
-    from .visibility import SIDEREAL_DAY, SIDEREAL_RATE, _cos_h0, _horizon, hour_angle
+def _galaxy_sky(inputs, now):
+    """Per galaxy of the region: next rise after ``now`` and time up per day (s), the time it
+    needs (s), whether it is inside the declination limits, its probability."""
+    from .visibility import SIDEREAL_RATE, _cos_h0, _horizon, hour_angle
 
     tel, pr, cat = inputs.telescope, inputs.problem, inputs.catalog
     ra, dec = cat.ra_deg[pr.index], cat.dec_deg[pr.index]
-    block = float(u.Quantity(inputs.request.time_budget).to_value(u.s))
     need = np.maximum(inputs.exposure.on_axis_time_s(pr.distance_mpc), inputs.exposure.minimum_s)
     ha0, dec_app = hour_angle(tel, ra, dec, now)
     c = _cos_h0(tel.location.lat.deg, dec_app, _horizon(tel, None))
@@ -356,19 +349,36 @@ def observable_probability(inputs, offsets_s, now, *, per_galaxy=False, weighted
             inside &= op(dec, u.Quantity(lim, u.deg).to_value(u.deg))
     length = np.where(c <= -1, np.inf, np.where(c >= 1, 0.0, 2 * h0 / SIDEREAL_RATE))
     rise = ((-h0 - ha0) % 360.0) / SIDEREAL_RATE  # next rise after now
+    return rise, length, need, inside, pr.prob
+
+
+def observable_probability(inputs, offsets_s, now, *, per_galaxy=False, weighted=False):
+    """Probability of the region observable in a block starting ``offsets_s`` after ``now``.
+
+    A galaxy counts when it is above the elevation limit (and inside the declination
+    limits) for at least its own on-axis time (at least the shortest scan) within the
+    block: its first window in the block, from the hour angle at ``now`` advanced at the
+    sidereal rate. The Sun is not considered here (:func:`observe` removes what is too
+    close to it). Vectorised over galaxies and starts. ``weighted``: each galaxy counts with
+    the share of the block it is up (probability x time, what a block can spend on it).
+    """
+    from .visibility import SIDEREAL_DAY
+
+    block = float(u.Quantity(inputs.request.time_budget).to_value(u.s))
+    rise, length, need, inside, prob = _galaxy_sky(inputs, now)
     offsets = np.atleast_1d(np.asarray(offsets_s, float))
     if per_galaxy:  # the longest stretch each galaxy is up in the block starting at offsets[0]
         a = offsets[0]
-        best = np.zeros(ra.size)
+        best = np.zeros(rise.size)
         for k in (-1, 0, 1):
             r = rise + k * SIDEREAL_DAY
             best = np.maximum(best, np.minimum(a + block, r + length) - np.maximum(a, r))
         return np.where(np.isinf(length), block, np.where(inside, best, 0.0)), need
     out = np.empty(offsets.size)
-    prob = np.where(inside, pr.prob, 0.0)
+    prob = np.where(inside, prob, 0.0)
     for i in range(0, offsets.size, 16):
         a = offsets[i:i + 16, None]
-        best = np.zeros((a.shape[0], ra.size))
+        best = np.zeros((a.shape[0], rise.size))
         for k in (-1, 0, 1):
             r = rise + k * SIDEREAL_DAY
             best = np.maximum(best, np.minimum(a + block, r + length) - np.maximum(a, r))
@@ -378,24 +388,64 @@ def observable_probability(inputs, offsets_s, now, *, per_galaxy=False, weighted
     return out
 
 
-def resolve_start(text, inputs):
+LEAD_SHARE = 0.1
+"""``--start auto`` does not start a block long before galaxies holding this share of the
+probability observable in it are up (it would only wait)."""
+
+
+def start_lead_s(inputs, offsets_s, now, share=LEAD_SHARE):
+    """Seconds from each block start until galaxies with ``share`` of the probability observable
+    in that block are up (0: already up at the start; inf: nothing observable).
+
+    What a block starting there would spend waiting before its first target, at least.
+    """
+    from .visibility import SIDEREAL_DAY
+
+    block = float(u.Quantity(inputs.request.time_budget).to_value(u.s))
+    rise, length, need, inside, prob = _galaxy_sky(inputs, now)
+    offsets = np.atleast_1d(np.asarray(offsets_s, float))
+    out = np.full(offsets.size, np.inf)
+    for i, a in enumerate(offsets):
+        best = np.zeros(rise.size)
+        first = np.full(rise.size, np.inf)  # first time up in the block, from its start
+        for k in (-1, 0, 1):
+            r = rise + k * SIDEREAL_DAY
+            best = np.maximum(best, np.minimum(a + block, r + length) - np.maximum(a, r))
+            up_now = (r <= a) & (a < r + length)
+            first = np.where(up_now, 0.0, np.where((r > a) & (r < a + block), np.minimum(first, r - a), first))
+        first = np.where(np.isinf(length), 0.0, first)
+        best = np.where(np.isinf(length), block, best)
+        ok = inside & (best >= need) & (prob > 0)
+        if not ok.any():
+            continue
+        t, w = first[ok], prob[ok]
+        order = np.argsort(t, kind="stable")
+        cum = np.cumsum(w[order])
+        out[i] = float(t[order][np.searchsorted(cum, share * cum[-1] * (1 - 1e-12))])
+    return out
+
+
+def resolve_start(text, inputs, *, now=None):
     """The block's start time from ``now``, ``auto`` or an ISO/astropy time string.
 
-    ``auto``: the earliest start in the next 24 h (steps of 15 min) from which the
-    probability observable in the block, each galaxy weighted by the share of the block it
-    is up (:func:`observable_probability` with ``weighted``), is at least ``AUTO_SHARE``
-    (95 %) of the most any start gives (an afterglow fades: a start a day
-    later for 2 % more is not worth it); a warning if nothing can be observed in the next day.
+    ``auto``: of the starts in the next 24 h (steps of 15 min) from which the probability
+    observable in the block, each galaxy weighted by the share of the block it is up
+    (:func:`observable_probability` with ``weighted``), is at least ``AUTO_SHARE`` (95 %)
+    of the most any start gives, the earliest that does not wait: galaxies with
+    ``LEAD_SHARE`` (10 %) of the probability observable in its block are up at its start
+    or within one step (:func:`start_lead_s`; else the start of least wait), then moved to
+    the minute they rise. An afterglow fades (a start a day later for 2 % more is not worth
+    it), but a block that starts before its region rises only waits. A warning if nothing
+    can be observed in the next day. ``now``: the time to look from (default the clock).
     """
     from astropy.time import Time, TimeDelta
 
     if text is None or str(text).lower() in ("now", "auto"):
-        now = Time.now()
+        now = Time.now() if now is None else Time(now)
         if text is None or str(text).lower() == "now":
             return now, "now"
         offsets = np.arange(0.0, 86400.0, AUTO_STEP_S)
         p = observable_probability(inputs, offsets, now, weighted=True)
-        best = int(np.flatnonzero(p >= AUTO_SHARE * p.max())[0])  # the earliest start near the best
         if p.max() <= 0:
             import warnings
 
@@ -405,12 +455,25 @@ def resolve_start(text, inputs):
                           "the block starts now",
                           PisoWarning, stacklevel=2)
             return now, "now (the region is never observable in the next 24 h)"
-        if best == 0:
+        near = np.flatnonzero(p >= AUTO_SHARE * p.max())  # starts near the best, earliest first
+        lead = start_lead_s(inputs, offsets[near], now)
+        ok = np.flatnonzero(lead <= AUTO_STEP_S)
+        pick = int(ok[0]) if ok.size else int(np.argmin(lead))
+        best, wait = int(near[pick]), float(lead[pick])
+        offset = float(offsets[best])
+        if 60.0 <= wait < np.inf:  # start when the region rises, if that keeps the block near the best
+            later = offset + 60.0 * np.floor(wait / 60.0)
+            if observable_probability(inputs, [later], now, weighted=True)[0] >= AUTO_SHARE * p.max():
+                offset = later
+        p_at = float(observable_probability(inputs, [offset], now, weighted=True)[0])
+        if offset == 0:
             return now, (f"now: probability x share of the block up {p[0]:.4f} "
                          f"(at most {p.max():.4f} from any start in the next 24 h)")
-        start = now + TimeDelta(offsets[best], format="sec")
-        return start, (f"auto: probability x share of the block up {p[best]:.4f} from then, "
-                       f"{p[0]:.4f} from now")
+        start = now + TimeDelta(offset, format="sec")
+        why = "" if best == near[0] else f"; the earliest start near the best, +{offsets[near[0]] / 3600:.2f} h, " \
+            f"would wait {float(start_lead_s(inputs, [offsets[near[0]]], now)[0]) / 60:.0f} min for the region to rise"
+        return start, (f"auto: probability x share of the block up {p_at:.4f} from then, "
+                       f"{p[0]:.4f} from now, at most {p.max():.4f}{why}")
     try:
         return Time(str(text), scale="utc"), "given"
     except ValueError:

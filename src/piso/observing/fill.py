@@ -1,0 +1,249 @@
+"""Spare time of a block: deepen the pointings worth most (after order → calibrators → time → cut).
+
+When a block has time left over -- everything observable in the region is covered before
+it ends, or the targets left cannot be placed in the gaps (waits for a rising region,
+an unused tail) -- :func:`use_spare_time` gives that time to the pointings already in the
+block as longer exposures, and schedules the block again. A longer exposure reaches a
+fainter afterglow: the noise falls as ``t^-1/2``, so a pointing exposed ``f`` times its
+planned time reaches ``f^-1/2`` of the luminosity limit at every galaxy it claims.
+
+Which pointings: the extra time maximises ``sum_i p_i sqrt(t_i / t0_i)`` (``p_i`` the
+pointing's probability, ``t0_i`` its planned exposure): with afterglow luminosities
+spread as ``N(>L) ∝ L^-1`` the chance of detecting one above the limit grows as
+``sqrt(t)``. The optimum gives ``t_i = max(t0_i, k p_i^2 / t0_i)`` -- the pointings of most
+probability (and most probability per second) first, each at most to the time its
+centre stays up in the block (water-filling on ``k``).
+
+Invariants (checked before a deepened block is kept, else the block stays as it was):
+the same pointings are kept whole (so the same galaxies and the same probability:
+deepening only adds exposure, every claimed galaxy is still reached), the block fits
+its budget, and the time on source or calibrators grows. Each deepened pointing records
+``planned_exposure_s``, ``depth_factor`` (its luminosity limit over the planned one,
+``sqrt(t0/t)``) and, when the limit is set by a luminosity, ``luminosity_limit_erg_s_hz``
+(at 3 GHz, reached at every galaxy of the pointing); the summary gets ``spare_time``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+__all__ = ["MODES", "use_spare_time", "deepen_exposures"]
+
+MODES = ("deepen", "none")
+"""``deepen``: spare time lengthens the exposures of the pointings worth most; ``none``: the
+block keeps its spare time (the summary says how much)."""
+
+MIN_SPARE_S = 120.0
+"""Less spare time than this is left as it is."""
+ROUNDS = 5
+"""Most deepen → schedule rounds (each takes what the last one left, or halves a failed step)."""
+
+
+def deepen_exposures(prob, t0, extra_s, cap_s, *, step_s=1.0):
+    """Exposures ``t_i >= t0_i`` adding at most ``extra_s`` seconds that maximise ``sum p_i sqrt(t_i/t0_i)``.
+
+    Water-filling: ``t_i = clip(k p_i^2 / t0_i, t0_i, t0_i + cap_i)`` with ``k`` the largest
+    value whose total extra is at most ``extra_s``; whole multiples of ``step_s``.
+
+    Parameters
+    ----------
+    prob, t0, cap_s : array_like
+        Probability, planned exposure (s) and largest extra time (s) of each pointing.
+    extra_s : float
+        Extra time to give.
+    """
+    prob, t0 = np.asarray(prob, float), np.asarray(t0, float)
+    cap = np.maximum(np.asarray(cap_s, float), 0.0)
+    if extra_s <= 0 or prob.size == 0 or not np.any((cap > 0) & (prob > 0)):
+        return t0.copy()
+    w = np.where(prob > 0, prob**2 / np.maximum(t0, 1e-9), 0.0)
+
+    def add(k):
+        return np.clip(k * w, t0, t0 + cap) - t0
+
+    if add(np.inf).sum() <= extra_s:
+        k = np.inf
+    else:
+        lo, hi = 0.0, 1.0
+        while add(hi).sum() < extra_s:
+            hi *= 2.0
+        for _ in range(80):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if add(mid).sum() <= extra_s else (lo, mid)
+        k = lo
+    more = np.floor(np.nan_to_num(add(k), posinf=0.0) / step_s) * step_s
+    return t0 + more
+
+
+def _windows(tel, pointings, start, block_s, horizon):
+    """Seconds each pointing's centre is up in the block (from the block start or its rise)."""
+    import astropy.units as u
+
+    from ..visibility import rise_set
+
+    ra = np.array([p.ra_deg for p in pointings], float)
+    dec = np.array([p.dec_deg for p in pointings], float)
+    vis = rise_set(tel, ra, dec, start, horizon=horizon)
+    rise = np.where(vis.up_at_start, 0.0, np.ma.filled((vis.rise - start).to_value(u.s), np.inf))
+    sets = np.ma.filled((vis.set - start).to_value(u.s), np.inf)
+    sets = np.where(vis.up_at_start | (sets > rise), sets, np.inf)
+    sets = np.where(vis.always_up, block_s, np.where(vis.never_up, 0.0, np.minimum(sets, block_s)))
+    win = np.where(vis.always_up, block_s, sets - np.minimum(rise, block_s))
+    return np.maximum(win, 0.0), sets
+
+
+def _spare(s, last_set_s=None):
+    """Seconds of the block neither on source, on calibrators, slewing nor setting up (with
+    ``last_set_s``: only the tail before the last pointing sets, the time deepening can use)."""
+    block = float(s.get("budget_s", 0.0))
+    end = block if last_set_s is None else min(block, last_set_s)
+    return float(s.get("idle_s", 0.0)) + max(0.0, end - float(s.get("block_used_s", block)))
+
+
+def _on_source(s):
+    return float(s.get("total_exposure_s", 0.0)) + float(s.get("total_calibrator_s", 0.0))
+
+
+def _luminosity_limit(summary):
+    lim = summary.get("settings", {}).get("limit", {})
+    return lim.get("luminosity_erg_s_hz")
+
+
+def use_spare_time(plan, telescope, settings, *, budget_s, keep_order=False, mode="deepen", schedule=None):
+    """The block with its spare time given to the pointings worth most (see the module docstring).
+
+    Parameters
+    ----------
+    plan : `~piso.plan.Plan`
+        A scheduled block (:func:`piso.schedule.schedule_plan`).
+    telescope, settings, budget_s, keep_order
+        As for :func:`piso.schedule.schedule_plan`, which schedules the deepened block.
+    mode : str
+        One of :data:`MODES`.
+    schedule : callable, optional
+        ``schedule(plan) -> Plan`` (default: :func:`piso.schedule.schedule_plan` with the
+        arguments above); for tests.
+
+    Returns
+    -------
+    `~piso.plan.Plan`
+        The deepened block if it keeps the invariants, else ``plan``; either way the summary
+        has ``spare_time``: ``mode``, ``spare_s`` before and ``spare_left_s`` after,
+        ``n_deepened``, ``extra_exposure_s``, ``rounds`` and a ``note`` in words.
+    """
+    from ..errors import PisoError
+    from ..telescopes import get_telescope
+
+    if mode not in MODES:
+        raise PisoError(f"--spare-time must be one of {', '.join(MODES)}, got {mode!r}")
+    s0 = plan.summary
+    spare0 = _spare(s0)
+    info = {"mode": mode, "spare_s": spare0, "spare_left_s": spare0, "n_deepened": 0, "extra_exposure_s": 0.0,
+            "rounds": []}
+    if schedule is None:
+        from ..schedule import schedule_plan
+
+        def schedule(p):
+            return schedule_plan(p, telescope, settings, budget_s=budget_s, keep_order=keep_order)
+
+    best = plan
+    if mode == "deepen" and plan.pointings and plan.scans and spare0 >= MIN_SPARE_S:
+        tel = get_telescope(telescope)
+        block = float(s0.get("budget_s", 0.0))
+        base = {p.name: float(p.extra.get("planned_exposure_s", p.exposure_s)) for p in plan.pointings}
+        win, sets = _windows(tel, plan.pointings, settings.start, block, settings.horizon)
+        windows = dict(zip([p.name for p in plan.pointings], win))
+        last_set = float(np.max(sets))
+        if last_set < block - MIN_SPARE_S:
+            info["after_last_set_s"] = block - last_set  # the block after every pointing has set
+        names = {p.name for p in plan.pointings}
+        step = None
+        for _ in range(ROUNDS):
+            cur = best.summary
+            spare = _spare(cur, last_set)
+            if spare < MIN_SPARE_S:
+                break
+            # the share of a block's time that ends on targets (the rest: calibrators, slews)
+            used = _on_source(cur) + float(cur.get("total_slew_s", 0.0))
+            share = float(cur.get("total_exposure_s", 0.0)) / used if used > 0 else 1.0
+            extra = share * spare if step is None else step
+            ps = best.pointings
+            t_now = np.array([p.exposure_s for p in ps])
+            t0 = np.array([base[p.name] for p in ps])
+            prob = np.array([p.probability for p in ps])
+            cap = np.maximum(0.0, np.array([windows[p.name] for p in ps]) - t_now)
+            # water-filling from the planned times, counting what earlier rounds gave
+            t_new = deepen_exposures(prob, t0, extra + float(np.sum(t_now - t0)), (t_now - t0) + cap)
+            t_new = np.maximum(t_new, t_now)
+            if np.sum(t_new - t_now) < 60.0:
+                break
+            trial = _with_exposures(best, t_new, base, _luminosity_limit(s0))
+            got = schedule(trial)
+            ok = ({p.name for p in got.pointings} == names
+                  and _on_source(got.summary) > _on_source(cur) + 1.0
+                  and float(got.summary.get("block_used_s", 0.0)) <= block + 1e-6)
+            info["rounds"].append({"extra_s": float(np.sum(t_new - t_now)), "kept": bool(ok),
+                                   "spare_left_s": _spare(got.summary)})
+            if ok:
+                best, step = got, None
+            else:
+                step = 0.5 * extra  # a smaller step (the block could not take that much)
+                if step < 60.0:
+                    break
+    if best is not plan:
+        deep = [p for p in best.pointings if p.exposure_s > base[p.name] + 0.5]
+        info.update(n_deepened=len(deep), extra_exposure_s=float(sum(p.exposure_s - base[p.name] for p in deep)),
+                    spare_left_s=_spare(best.summary))
+        if deep:
+            f = np.array([p.extra["depth_factor"] for p in deep])
+            info["depth_factor_min"] = float(f.min())
+            info["deepened_probability"] = float(sum(p.probability for p in deep))
+    info["note"] = _note(best, info, mode)
+    best.summary["spare_time"] = info
+    return best
+
+
+def _with_exposures(plan, t_new, base, lum):
+    """A copy of ``plan``'s pointings with exposures ``t_new`` (and their depth recorded)."""
+    from ..plan import Plan
+
+    out = []
+    for p, t in zip(plan.pointings, t_new):
+        extra = {k: v for k, v in p.extra.items() if k not in ("set_utc",)}
+        t0 = base[p.name]
+        if t > t0 + 0.5:
+            extra["planned_exposure_s"] = t0
+            extra["depth_factor"] = float(np.sqrt(t0 / t))
+            need = np.asarray(p.galaxies.get("time_needed_s", []), float)
+            if lum is not None and need.size:
+                # the limit is reached at the slowest galaxy of the pointing in its planned time;
+                # t seconds reach sqrt(need/t) of it there
+                extra["luminosity_limit_erg_s_hz"] = float(lum * np.sqrt(np.max(need) / t))
+        else:
+            for k in ("planned_exposure_s", "depth_factor", "luminosity_limit_erg_s_hz"):
+                extra.pop(k, None)
+        out.append(dataclasses.replace(p, exposure_s=float(t), extra=extra))
+    return Plan(pointings=out, summary=dict(plan.summary))
+
+
+def _hm(seconds):
+    m = int(round(seconds / 60.0))
+    return f"{m // 60}h{m % 60:02d}m"
+
+
+def _note(plan, info, mode):
+    s = plan.summary
+    spare = info["spare_left_s"]
+    tail = ""
+    if info.get("after_last_set_s"):
+        tail = f" ({_hm(info['after_last_set_s'])} of it after the last pointing has set)"
+    if info["n_deepened"]:
+        return (f"spare time {_hm(info['spare_s'])}: {info['n_deepened']} pointings deepened by "
+                f"{_hm(info['extra_exposure_s'])} in all (luminosity limit down to "
+                f"x{info['depth_factor_min']:.2f} of the plan's); {_hm(spare)} of the block still free" + tail)
+    if info["spare_s"] < MIN_SPARE_S:
+        return "no spare time"
+    return (f"{_hm(spare)} of the block free (" + ("not deepened: the block could not take longer exposures"
+            if mode == "deepen" else "--spare-time none") + f"); {s.get('n_galaxies', 0)} galaxies covered" + tail)
