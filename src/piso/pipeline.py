@@ -480,7 +480,7 @@ def resolve_start(text, inputs, *, now=None):
         raise PisoError(f"--start: cannot read {text!r} as a time (e.g. 2026-12-14T03:00 UTC, now, auto)") from None
 
 
-def observe(inputs: Inputs, method, settings, *, iterations=4) -> Plan:
+def observe(inputs: Inputs, method, settings, *, iterations=4, spare_time="deepen") -> Plan:
     """Plan and schedule one block: only observable galaxies, overheads inside the budget.
 
     Galaxies that cannot be observed at all in the block (declination limit, never
@@ -492,7 +492,9 @@ def observe(inputs: Inputs, method, settings, *, iterations=4) -> Plan:
     targets), or, when everything fitted and the block waited or ended early, with a
     larger budget (x1.5, at most half-way to the smallest budget that had to cut), at
     most ``iterations`` times while that covers more probability; every round is
-    reported in ``summary["replan_iterations"]``.
+    reported in ``summary["replan_iterations"]``. Time the block still has spare then goes
+    to the pointings worth most as longer exposures (``spare_time="deepen"``, see
+    :mod:`piso.observing.fill`; ``"none"``: kept free), reported in ``summary["spare_time"]``.
     """
     from astropy.time import TimeDelta
 
@@ -550,6 +552,9 @@ def observe(inputs: Inputs, method, settings, *, iterations=4) -> Plan:
     s["footprint_probability_2d"] = footprint_probability(
         inputs.localization, [p.ra_deg for p in best.pointings], [p.dec_deg for p in best.pointings],
         float(inputs.beam.cut_radius_arcmin))
+    from .observing.fill import use_spare_time  # the spare-time step (helper M's hook)
+    best = use_spare_time(best, inputs.telescope, settings, budget_s=block, keep_order=method.startswith("ranked"),
+                          mode=spare_time)
     return best.recount()
 
 
