@@ -37,7 +37,7 @@ def measure(event, *, n=5000, telescope="vla", band="S", calibrators=True, now="
     from piso.calibrators.select import CalibratorSettings
     from piso.catalogs.synthetic import uniform_in_volume
     from piso.localization import Localization
-    from piso.pipeline import PlanRequest, observe, prepare, resolve_start
+    from piso.pipeline import PlanRequest, observe, observe_auto, prepare, resolve_start
     from piso.schedule import ScheduleSettings
 
     path = SIMULATED / f"bns_hlv_design_{event}.multiorder.fits.gz"
@@ -48,7 +48,11 @@ def measure(event, *, n=5000, telescope="vla", band="S", calibrators=True, now="
     t0 = time.perf_counter()
     st, how = resolve_start(start, inputs, now=Time(now))
     settings = ScheduleSettings(start=st, calibrators=CalibratorSettings(band=band) if calibrators else None)
-    plan = observe(inputs, "piso", settings)
+    if start == "auto":
+        plan, settings = observe_auto(inputs, "piso", settings)
+        st = settings.start
+    else:
+        plan = observe(inputs, "piso", settings)
     wall = time.perf_counter() - t0
     return row(event, plan, inputs, st, how, wall)
 

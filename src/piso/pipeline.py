@@ -21,7 +21,7 @@ from .plan import Plan, Pointing
 from .planner import METHODS, Problem, plan_piso, plan_ranked
 
 __all__ = ["PlanRequest", "Inputs", "prepare", "run", "observe", "resolve_start", "observable_probability",
-           "start_lead_s",
+           "start_lead_s", "observe_auto", "opening_wait_s",
            "make_plans",
            "example_paths", "footprint_probability"]
 
@@ -556,6 +556,53 @@ def observe(inputs: Inputs, method, settings, *, iterations=4, spare_time="deepe
     best = use_spare_time(best, inputs.telescope, settings, budget_s=block, keep_order=method.startswith("ranked"),
                           mode=spare_time)
     return best.recount()
+
+
+START_WAIT_S = 300.0
+"""A block piso started (``--start auto``) that opens with a longer wait starts that much later."""
+
+
+def opening_wait_s(plan):
+    """Seconds a scheduled block waits before its first target scan (for its region or its
+    phase calibrator to rise)."""
+    wait = 0.0
+    for s in plan.scans:
+        if s.kind == "target":
+            return wait
+        wait += float(s.wait_s)
+    return 0.0
+
+
+def observe_auto(inputs, method, settings, **kwargs):
+    """:func:`observe` for a start piso chose (``--start auto``), moved past an opening wait.
+
+    The observable-probability grid of :func:`resolve_start` sees the galaxies, not the phase
+    calibrators nor the set-up and flux scans; when the block it gives still waits at least
+    ``START_WAIT_S`` before its first target, the block starts that much later (whole minutes)
+    and the later block is kept if it covers at least 99 % of the probability with more time
+    on source or calibrators. Returns ``(plan, settings)`` (the settings of the block kept);
+    ``summary["auto_start_moved_s"]`` says by how much it moved.
+    """
+    import dataclasses
+
+    from astropy.time import TimeDelta
+
+    plan = observe(inputs, method, settings, **kwargs)
+    plan.summary["auto_start_moved_s"] = 0.0
+    wait = 60.0 * np.floor(opening_wait_s(plan) / 60.0)
+    if wait < START_WAIT_S:
+        return plan, settings
+    later = dataclasses.replace(settings, start=settings.start + TimeDelta(wait, format="sec"))
+    plan2 = observe(inputs, method, later, **kwargs)
+
+    def use(p):
+        s = p.summary
+        return s.get("total_exposure_s", 0.0) + s.get("total_calibrator_s", 0.0) + s.get("setup_s", 0.0)
+
+    if plan2.probability >= 0.99 * plan.probability and use(plan2) > use(plan):
+        plan2.summary["auto_start_moved_s"] = float(wait)
+        return plan2, later
+    return plan, settings
 
 
 def make_plans(request: PlanRequest, methods=("piso",)):

@@ -118,8 +118,11 @@ def use_spare_time(plan, telescope, settings, *, budget_s, keep_order=False, mod
     ----------
     plan : `~piso.plan.Plan`
         A scheduled block (:func:`piso.schedule.schedule_plan`).
-    telescope, settings, budget_s, keep_order
-        As for :func:`piso.schedule.schedule_plan`, which schedules the deepened block.
+    telescope, settings, budget_s
+        As for :func:`piso.schedule.schedule_plan`, which times the deepened block in the
+        block's own order (``keep_order``).
+    keep_order : bool
+        Unused (the block's order is always kept); accepted for symmetry with ``schedule_plan``.
     mode : str
         One of :data:`MODES`.
     schedule : callable, optional
@@ -146,7 +149,11 @@ def use_spare_time(plan, telescope, settings, *, budget_s, keep_order=False, mod
         from ..schedule import schedule_plan
 
         def schedule(p):
-            return schedule_plan(p, telescope, settings, budget_s=budget_s, keep_order=keep_order)
+            # the block's own order (its pointings are in the order of their first scan), so
+            # the deepened block is the same block with longer scans, not a new NNLS walk
+            got = schedule_plan(p, telescope, settings, budget_s=budget_s, keep_order=True)
+            got.summary["ordering"] = s0.get("ordering")
+            return got
 
     best = plan
     if mode == "deepen" and plan.pointings and plan.scans and spare0 >= MIN_SPARE_S:
@@ -159,39 +166,36 @@ def use_spare_time(plan, telescope, settings, *, budget_s, keep_order=False, mod
         if last_set < block - MIN_SPARE_S:
             info["after_last_set_s"] = block - last_set  # the block after every pointing has set
         names = {p.name for p in plan.pointings}
-        step = None
+        lum = _luminosity_limit(s0)
+        visit, limit = _visit_cost(best), _split_limit(tel, settings, s0.get("band"))
+        scale = 1.0
         for _ in range(ROUNDS):
             cur = best.summary
             spare = _spare(cur, last_set)
             if spare < MIN_SPARE_S:
                 break
-            # the share of a block's time that ends on targets (the rest: calibrators, slews)
-            used = _on_source(cur) + float(cur.get("total_slew_s", 0.0))
-            share = float(cur.get("total_exposure_s", 0.0)) / used if used > 0 else 1.0
-            extra = share * spare if step is None else step
             ps = best.pointings
             t_now = np.array([p.exposure_s for p in ps])
             t0 = np.array([base[p.name] for p in ps])
             prob = np.array([p.probability for p in ps])
             cap = np.maximum(0.0, np.array([windows[p.name] for p in ps]) - t_now)
-            # water-filling from the planned times, counting what earlier rounds gave
-            t_new = deepen_exposures(prob, t0, extra + float(np.sum(t_now - t0)), (t_now - t0) + cap)
-            t_new = np.maximum(t_new, t_now)
-            if np.sum(t_new - t_now) < 60.0:
+            first, tol = _delay_tolerance(best, settings.start, block)
+            more = scale * _allocate(prob, t0, t_now, cap, np.array([first[p.name] for p in ps]), tol, spare,
+                                     visit, limit)
+            more = np.floor(more)
+            if np.sum(more) < 60.0:
                 break
-            trial = _with_exposures(best, t_new, base, _luminosity_limit(s0))
+            trial = _with_exposures(best, t_now + more, base, lum)
             got = schedule(trial)
             ok = ({p.name for p in got.pointings} == names
                   and _on_source(got.summary) > _on_source(cur) + 1.0
                   and float(got.summary.get("block_used_s", 0.0)) <= block + 1e-6)
-            info["rounds"].append({"extra_s": float(np.sum(t_new - t_now)), "kept": bool(ok),
+            info["rounds"].append({"extra_s": float(np.sum(more)), "kept": bool(ok),
                                    "spare_left_s": _spare(got.summary)})
             if ok:
-                best, step = got, None
+                best, scale = got, 1.0
             else:
-                step = 0.5 * extra  # a smaller step (the block could not take that much)
-                if step < 60.0:
-                    break
+                scale *= 0.5  # a smaller step (the block could not take that much)
     if best is not plan:
         deep = [p for p in best.pointings if p.exposure_s > base[p.name] + 0.5]
         info.update(n_deepened=len(deep), extra_exposure_s=float(sum(p.exposure_s - base[p.name] for p in deep)),
@@ -200,9 +204,82 @@ def use_spare_time(plan, telescope, settings, *, budget_s, keep_order=False, mod
             f = np.array([p.extra["depth_factor"] for p in deep])
             info["depth_factor_min"] = float(f.min())
             info["deepened_probability"] = float(sum(p.probability for p in deep))
+    if mode == "deepen" and "after_last_set_s" in info and best is plan \
+            and _spare(s0, float(s0.get("budget_s", 0.0)) - info["after_last_set_s"]) < MIN_SPARE_S:
+        info["reason"] = "after the last pointing has set"
     info["note"] = _note(best, info, mode)
     best.summary["spare_time"] = info
     return best
+
+
+def _delay_tolerance(plan, start, block_s):
+    """First scan of each pointing, and how long each scan's end may be delayed without a
+    later scan ending after its source sets or the block's end (waits absorb delays)."""
+    from astropy.time import Time
+
+    scans = plan.scans
+    stop = (Time([x.stop_utc for x in scans], format="isot", scale="utc") - start).to_value("s")
+    sets = np.array([(Time(x.extra["set_utc"], format="isot", scale="utc") - start).to_value("s")
+                     if x.extra.get("set_utc") else np.inf for x in scans])
+    wait = np.array([x.wait_s for x in scans], float)
+    tol = np.empty(len(scans))
+    nxt = block_s - stop[-1]
+    for j in range(len(scans) - 1, -1, -1):
+        tol[j] = min(sets[j] - stop[j], nxt)
+        nxt = tol[j] + wait[j]  # a delay before scan j is absorbed by its wait first
+    first = {}
+    for j, x in enumerate(scans):
+        if x.kind == "target":
+            first.setdefault(x.pointing, j)
+    return first, np.maximum(tol, 0.0)
+
+
+def _visit_cost(plan):
+    """Seconds a phase-calibrator visit costs in this block (scan and the slews to and from it)."""
+    scans = plan.scans
+    cost = [x.exposure_s + x.slew_s + (scans[j + 1].slew_s if j + 1 < len(scans) else 0.0)
+            for j, x in enumerate(scans) if x.kind == "phase"]
+    return float(np.mean(cost)) if cost else 0.0
+
+
+def _split_limit(tel, settings, band):
+    if settings.calibrators is None:
+        return np.inf
+    from ..calibrators.schedule import split_limit_s
+
+    return float(split_limit_s(tel, settings.calibrators, band))
+
+
+def _allocate(prob, t0, t_now, cap, first, tol, extra_s, visit_s, limit_s):
+    """Extra seconds per pointing: :func:`deepen_exposures`'s share of ``extra_s``, then, in the
+    order of its priority (``p^2/t0``), what the scans after each pointing can absorb (``tol``),
+    counting a phase-calibrator visit for each new part and one for a sub-block closed earlier."""
+    want = np.maximum(deepen_exposures(prob, t0, extra_s + float(np.sum(t_now - t0)), (t_now - t0) + cap)
+                      - t_now, 0.0)
+    room = tol.astype(float).copy()
+    out = np.zeros(prob.size)
+
+    def parts(t):
+        return np.ceil(t / limit_s - 1e-9) if np.isfinite(limit_s) else 1.0
+
+    def cost(i, e):
+        return e + visit_s * (parts(t_now[i] + e) - parts(t_now[i]) + (1 if visit_s > 0 else 0))
+
+    for i in np.argsort(-np.where(prob > 0, prob**2 / np.maximum(t0, 1e-9), 0.0), kind="stable"):
+        if want[i] < 1.0:
+            continue
+        capacity = float(np.min(room[first[i]:]))
+        e = float(want[i])
+        for _ in range(4):
+            if cost(i, e) <= capacity:
+                break
+            e = capacity - (cost(i, e) - e)
+        e = np.floor(e)
+        if e < 30.0:
+            continue
+        out[i] = e
+        room[first[i]:] -= cost(i, e)
+    return out
 
 
 def _with_exposures(plan, t_new, base, lum):
@@ -237,7 +314,7 @@ def _note(plan, info, mode):
     s = plan.summary
     spare = info["spare_left_s"]
     tail = ""
-    if info.get("after_last_set_s"):
+    if info.get("after_last_set_s") and "reason" not in info:
         tail = f" ({_hm(info['after_last_set_s'])} of it after the last pointing has set)"
     if info["n_deepened"]:
         return (f"spare time {_hm(info['spare_s'])}: {info['n_deepened']} pointings deepened by "
@@ -245,5 +322,6 @@ def _note(plan, info, mode):
                 f"x{info['depth_factor_min']:.2f} of the plan's); {_hm(spare)} of the block still free" + tail)
     if info["spare_s"] < MIN_SPARE_S:
         return "no spare time"
-    return (f"{_hm(spare)} of the block free (" + ("not deepened: the block could not take longer exposures"
-            if mode == "deepen" else "--spare-time none") + f"); {s.get('n_galaxies', 0)} galaxies covered" + tail)
+    why = {"deepen": "not deepened: " + info.get("reason", "the block could not take longer exposures"),
+           "none": "--spare-time none"}[mode]
+    return f"{_hm(spare)} of the block free ({why}); {s.get('n_galaxies', 0)} galaxies covered" + tail
