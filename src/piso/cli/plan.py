@@ -90,7 +90,11 @@ def add_parser(sub):
     b.add_argument("--start", default="auto",
                    help="block start: an ISO time in UTC (2026-12-14T03:00), 'now', or 'auto' = the earliest "
                         "start in the next 24 h reaching 95%% of the best probability observable (weighted by "
-                        "the share of the block each galaxy is up)")
+                        "the share of the block each galaxy is up) that does not wait for the region to rise")
+    b.add_argument("--spare-time", default="deepen", choices=["deepen", "none"],
+                   help="time the block has left once its pointings are placed: deepen = longer exposures "
+                        "for the pointings of most probability (fainter luminosity limit, reported per "
+                        "pointing); none = leave it free (the summary says how much)")
     b.add_argument("--no-schedule", action="store_true",
                    help="only choose the pointings (no order, visibility or slews)")
     b.add_argument("--slew-in-budget", action=argparse.BooleanOptionalAction, default=True,
@@ -162,12 +166,25 @@ def run(args):
         from ..schedule import ScheduleSettings
 
         start, how = resolve_start(args.start, inputs)
-        print(f"# block starts {start.utc.isot[:19]} UTC ({how}), {args.time.to(u.h):.2f} long", file=out)
         from ..calibrators.cli import settings_from_args
 
         settings = ScheduleSettings(start=start, slew_in_budget=args.slew_in_budget, order_by=args.order_by,
                                     calibrators=settings_from_args(args))
-        plans = {m: observe(inputs, m, settings) for m in methods}
+        plans = {}
+        if str(args.start).lower() == "auto":  # moved past an opening wait (pipeline.observe_auto)
+            from ..pipeline import observe_auto
+
+            plans[methods[0]], settings = observe_auto(inputs, methods[0], settings, spare_time=args.spare_time)
+            if settings.start != start:
+                how += f"; moved {(settings.start - start).to_value(u.min):.0f} min later: the block waited " \
+                       "for its first target"
+        print(f"# block starts {settings.start.utc.isot[:19]} UTC ({how}), {args.time.to(u.h):.2f} long", file=out)
+        plans.update({m: observe(inputs, m, settings, spare_time=args.spare_time) for m in methods if m not in plans})
+        if not args.quiet:
+            for m in methods:
+                if plans[m].summary.get("spare_time", {}).get("note"):
+                    print(f"# spare time: {plans[m].summary['spare_time']['note']}"
+                          + (f" ({m})" if len(methods) > 1 else ""), file=out)
     from ..export import event_name
 
     for m in methods:
