@@ -37,7 +37,7 @@ block keeps its spare time (the summary says how much)."""
 
 MIN_SPARE_S = 120.0
 """Less spare time than this is left as it is."""
-ROUNDS = 5
+ROUNDS = 6
 """Most deepen → schedule rounds (each takes what the last one left, or halves a failed step)."""
 
 
@@ -250,35 +250,49 @@ def _split_limit(tel, settings, band):
     return float(split_limit_s(tel, settings.calibrators, band))
 
 
-def _allocate(prob, t0, t_now, cap, first, tol, extra_s, visit_s, limit_s):
-    """Extra seconds per pointing: :func:`deepen_exposures`'s share of ``extra_s``, then, in the
-    order of its priority (``p^2/t0``), what the scans after each pointing can absorb (``tol``),
-    counting a phase-calibrator visit for each new part and one for a sub-block closed earlier."""
-    want = np.maximum(deepen_exposures(prob, t0, extra_s + float(np.sum(t_now - t0)), (t_now - t0) + cap)
-                      - t_now, 0.0)
+def _allocate(prob, t0, t_now, cap, first, tol, extra_s, visit_s, limit_s, passes=4):
+    """Extra seconds per pointing: :func:`deepen_exposures`'s share of ``extra_s``, each pointing
+    (in the order of its priority ``p^2/t0``) taking only what the scans after it can still
+    absorb (``tol``: a pointing deepened delays every later scan), counting a phase-calibrator
+    visit for each new part and one for a sub-block closed earlier; what a pass could not
+    place is shared again among the pointings with room left."""
     room = tol.astype(float).copy()
     out = np.zeros(prob.size)
+    left = float(extra_s)
+    prio = np.argsort(-np.where(prob > 0, prob**2 / np.maximum(t0, 1e-9), 0.0), kind="stable")
+    fixed = visit_s if visit_s > 0 else 0.0
 
     def parts(t):
         return np.ceil(t / limit_s - 1e-9) if np.isfinite(limit_s) else 1.0
 
     def cost(i, e):
-        return e + visit_s * (parts(t_now[i] + e) - parts(t_now[i]) + (1 if visit_s > 0 else 0))
+        return e + visit_s * (parts(t_now[i] + e) - parts(t_now[i])) + (fixed if out[i] == 0 else 0.0)
 
-    for i in np.argsort(-np.where(prob > 0, prob**2 / np.maximum(t0, 1e-9), 0.0), kind="stable"):
-        if want[i] < 1.0:
-            continue
-        capacity = float(np.min(room[first[i]:]))
-        e = float(want[i])
-        for _ in range(4):
-            if cost(i, e) <= capacity:
-                break
-            e = capacity - (cost(i, e) - e)
-        e = np.floor(e)
-        if e < 30.0:
-            continue
-        out[i] = e
-        room[first[i]:] -= cost(i, e)
+    for _ in range(passes):
+        suffix = np.minimum.accumulate(room[::-1])[::-1]
+        can = np.maximum(0.0, np.minimum(cap - out, suffix[first] - fixed))
+        have = t_now + out
+        want = np.maximum(deepen_exposures(prob, t0, left + float(np.sum(have - t0)), (have - t0) + can) - have, 0.0)
+        added = 0.0
+        for i in prio:
+            if want[i] < 1.0 or left < 30.0:
+                continue
+            capacity = float(np.min(room[first[i]:]))
+            e = min(float(want[i]), left)
+            for _ in range(4):
+                if cost(i, e) <= capacity:
+                    break
+                e = capacity - (cost(i, e) - e)
+            e = float(np.floor(e))
+            if e < 30.0:
+                continue
+            c = cost(i, e)
+            out[i] += e
+            room[first[i]:] -= c
+            left -= c
+            added += e
+        if added < 30.0 or left < 60.0:
+            break
     return out
 
 
@@ -322,6 +336,8 @@ def _note(plan, info, mode):
                 f"x{info['depth_factor_min']:.2f} of the plan's); {_hm(spare)} of the block still free" + tail)
     if info["spare_s"] < MIN_SPARE_S:
         return "no spare time"
+    if not plan.pointings:
+        return f"{_hm(spare)} of the block free: no pointing could be observed in it"
     why = {"deepen": "not deepened: " + info.get("reason", "the block could not take longer exposures"),
            "none": "--spare-time none"}[mode]
     return f"{_hm(spare)} of the block free ({why}); {s.get('n_galaxies', 0)} galaxies covered" + tail
