@@ -101,29 +101,63 @@ def _check_block(plan, start, budget_s):
     assert used == pytest.approx(s["block_used_s"], abs=2.0)
 
 
-@pytest.mark.parametrize("event", [12, 24])
-def test_auto_block_is_used_and_spare_time_keeps_the_invariants(shared_data, event):
-    """--start auto: >= 90 % of the block on source or calibrators, or the shortfall is the
-    time after the region has set plus the slews (physical); deepening keeps every invariant
-    and the same pointings and probability as the block without it."""
-    from piso.observing.fill import use_spare_time
-
+@pytest.mark.parametrize("event,physical", [(0, False), (24, True)])
+def test_auto_block_is_used_and_spare_time_keeps_the_invariants(shared_data, event, physical):
+    """--start auto: >= 90 % of the block on source or calibrators (#0); on #24, whose region is
+    up only ~6 h of the 7.5 h block, the block is used but for the time after its last pointing
+    has set and the slews (within 5 %). The spare-time step keeps every invariant: whole
+    pointings, every claimed galaxy reached, inside the block, summary = tables, only exposure added."""
     inputs, sett, plan = _block(shared_data, event, 1500)
     budget = 7.5 * 3600
     _check_block(plan, sett.start, budget)
     s = plan.summary
     spare = s["spare_time"]
-    lost_physically = (spare.get("after_last_set_s", 0.0) + s["total_slew_s"]) / budget
-    assert _use(plan) >= min(0.9, 1 - lost_physically - 0.1), (s["spare_time"], _use(plan))
-    # the block without the spare-time step: same pointings and probability, less on source
-    import copy
+    if physical:
+        assert spare["after_last_set_s"] > 0.1 * budget
+        lost = (spare["after_last_set_s"] + s["total_slew_s"]) / budget
+        assert _use(plan) >= 1 - lost - 0.05, (spare, _use(plan))
+        assert spare["n_deepened"] > 0 and spare["spare_left_s"] < spare["spare_s"]
+    else:
+        assert _use(plan) >= 0.9, (spare, _use(plan))
+    planned = sum(float(p.extra.get("planned_exposure_s", p.exposure_s)) for p in plan.pointings)
+    assert s["total_exposure_s"] == pytest.approx(planned + spare["extra_exposure_s"])
+    from piso.pipeline import START_WAIT_S, opening_wait_s
 
-    plain = copy.deepcopy(plan)
-    for p in plain.pointings:
-        p.exposure_s = float(p.extra.get("planned_exposure_s", p.exposure_s))
-    if spare["n_deepened"]:
-        assert spare["extra_exposure_s"] > 0
-        assert s["total_exposure_s"] == pytest.approx(sum(p.exposure_s for p in plain.pointings)
-                                                      + spare["extra_exposure_s"])
-    again = use_spare_time(plan, inputs.telescope, sett, budget_s=budget, mode="none")
-    assert again.probability == plan.probability
+    assert opening_wait_s(plan) < START_WAIT_S or s["auto_start_moved_s"] == 0  # moved, or moving did not help
+
+
+def test_auto_start_does_not_wait_for_the_region(shared_data):
+    """#24 rises hours after 'now': the auto start is near the best of the day (>= 95 %) and, by
+    astropy's windows (piso.visibility.observable_window), galaxies with >= 10 % of the
+    probability observable in the block are up within 15 min of its start; the earliest start
+    near the best (what the old rule took) would have waited over an hour."""
+    from astropy.time import TimeDelta
+
+    from piso.catalogs.synthetic import uniform_in_volume
+    from piso.localization import Localization
+    from piso.pipeline import (AUTO_SHARE, AUTO_STEP_S, LEAD_SHARE, PlanRequest, observable_probability, prepare,
+                               resolve_start)
+    from piso.visibility import observable_window
+
+    path = shared_data / "simulated" / "bns_hlv_design_24.multiorder.fits.gz"
+    if not path.exists():
+        pytest.skip("map missing")
+    inputs = prepare(PlanRequest(skymap=str(path), catalog=uniform_in_volume(Localization.read(path), 1000, seed=1),
+                                 time_budget=7.5 * u.h))
+    start, how = resolve_start("auto", inputs, now=NOW)
+    grid = observable_probability(inputs, np.arange(0.0, 86400.0, AUTO_STEP_S), NOW, weighted=True)
+    off = (start - NOW).to_value(u.s)
+    assert observable_probability(inputs, [off], NOW, weighted=True)[0] >= AUTO_SHARE * grid.max() - 1e-9
+    pr, cat = inputs.problem, inputs.catalog
+
+    def up_soon(t0):
+        win = observable_window(inputs.telescope, cat.ra_deg[pr.index], cat.dec_deg[pr.index], t0,
+                                t0 + TimeDelta(7.5 * 3600, format="sec"))
+        need = np.maximum(inputs.exposure.on_axis_time_s(pr.distance_mpc), 60.0)
+        ok = win.observable & (win.duration.to_value(u.s) >= need)
+        lead = np.ma.filled((win.start - t0).to_value(u.s), np.inf)
+        return pr.prob[ok & (lead <= AUTO_STEP_S)].sum() / pr.prob[ok].sum()
+
+    assert up_soon(start) >= LEAD_SHARE * 0.9, how
+    earliest = NOW + TimeDelta(AUTO_STEP_S * np.flatnonzero(grid >= AUTO_SHARE * grid.max())[0], format="sec")
+    assert (start - earliest).to_value(u.h) > 1 and up_soon(earliest) == 0.0
