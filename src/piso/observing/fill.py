@@ -184,6 +184,9 @@ def use_spare_time(plan, telescope, settings, *, budget_s, keep_order=False, mod
                                      visit, limit)
             more = np.floor(more)
             if np.sum(more) < 60.0:
+                if not info["rounds"]:
+                    info["reason"] = ("the scans after the pointings worth deepening end just before their "
+                                      "sources (or their phase calibrator) set")
                 break
             trial = _with_exposures(best, t_now + more, base, lum)
             got = schedule(trial)
@@ -328,7 +331,7 @@ def _note(plan, info, mode):
     s = plan.summary
     spare = info["spare_left_s"]
     tail = ""
-    if info.get("after_last_set_s") and "reason" not in info:
+    if info.get("after_last_set_s") and info.get("reason") != "after the last pointing has set":
         tail = f" ({_hm(info['after_last_set_s'])} of it after the last pointing has set)"
     if info["n_deepened"]:
         return (f"spare time {_hm(info['spare_s'])}: {info['n_deepened']} pointings deepened by "
