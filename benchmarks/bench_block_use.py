@@ -86,6 +86,9 @@ def row(event, plan, inputs, start, how, wall=0.0):
         "P_of_up": float(s["probability"]) / up if up > 0 else 0.0,
         "galaxies": f"{s.get('n_galaxies', 0)}/{n_up}",
         "settle_s": slew / max(1, s.get("n_scans", 1)),
+        "after_set_h": float(spare.get("after_last_set_s", 0.0)) / 3600,
+        # what the block could hold at most with these slews and the region set before its end
+        "bound": 1.0 - (slew + float(spare.get("after_last_set_s", 0.0))) / block,
         "why": "; ".join(w for w in why if w), "wall_s": wall,
     }
 
@@ -93,7 +96,8 @@ def row(event, plan, inputs, start, how, wall=0.0):
 COLUMNS = [("map", "{}"), ("start", "{}"), ("how", "{}"), ("pointings", "{}"), ("scans", "{}"),
            ("targets_h", "{:.2f}"), ("cal_h", "{:.2f}"), ("slew_h", "{:.2f}"), ("wait_h", "{:.2f}"),
            ("tail_h", "{:.2f}"), ("use", "{:.0%}"), ("region_up", "{:.0%}"), ("P", "{:.4f}"),
-           ("P_of_up", "{:.0%}"), ("galaxies", "{}"), ("settle_s", "{:.1f}"), ("wall_s", "{:.0f}"), ("why", "{}")]
+           ("P_of_up", "{:.0%}"), ("galaxies", "{}"), ("settle_s", "{:.1f}"), ("after_set_h", "{:.2f}"),
+           ("bound", "{:.0%}"), ("wall_s", "{:.0f}"), ("why", "{}")]
 
 
 def line(r, sep=" | "):
@@ -127,7 +131,8 @@ def main(argv=None):
                 "`PYTHONPATH=src python benchmarks/bench_block_use.py " + " ".join(argv or sys.argv[1:]) + "`", "",
                 "use = (targets + calibrators and set-up) / block; region_up = share of the region's probability "
                 "up in the block; P_of_up = probability covered / probability up; settle_s = slew seconds per "
-                "scan.", "",
+                "scan; after_set_h = block after its last pointing has set; bound = 1 - (slews + after_set) / "
+                "block, the most the block could be on source or calibrators with these pointings.", "",
                 "| " + " | ".join(k for k, _ in COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
         text += ["| " + line(r) + " |" for r in rows]
         Path(a.md).parent.mkdir(parents=True, exist_ok=True)
