@@ -183,7 +183,7 @@ def run(args):
         if not args.quiet:
             for m in methods:
                 if plans[m].summary.get("spare_time", {}).get("note"):
-                    print(f"# spare time: {plans[m].summary['spare_time']['note']}"
+                    print(f"# {plans[m].summary['spare_time']['note']}"
                           + (f" ({m})" if len(methods) > 1 else ""), file=out)
     from ..export import event_name
 
