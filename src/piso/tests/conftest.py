@@ -4,6 +4,12 @@ import os
 from pathlib import Path
 
 import pytest
+from hypothesis import settings
+
+# Examples are checked for what they give, not for how fast: no per-example deadline
+# (a shared or slow CI machine turned the 200 ms default into spurious failures).
+settings.register_profile("piso", deadline=None)
+settings.load_profile("piso")
 
 _REPO = Path(__file__).resolve().parents[3]
 
