@@ -176,41 +176,56 @@ class BeamSearch:
         return self._score_theta2(theta2, nb_ok, tau[nb], prob[nb], caps)
 
     def _score_theta2(self, theta2, nb_ok, tau_nb, p_nb, caps):
-        """Score from squared offsets (B,M,N) in arcmin^2 of each neighbour from each centre.
+        r"""Score from squared offsets (B,M,N) in arcmin^2 of each neighbour from each centre.
 
-        The beam response and times are computed only for the pairs inside the cut
-        (a quarter or less of them), the rest are left at no probability, no time.
+        Only the pairs inside the cut are kept, in flat arrays (row = centre). A claim
+        of the galaxies needing at most :math:`T_\mathrm{min}` costs :math:`T_\mathrm{min}`
+        whatever their order, so only the slower ones are sorted by time (with ``best``).
         """
         B, M, N = theta2.shape
+        R = B * M
         inside = theta2 <= self._cut2
         inside &= nb_ok[:, None, :]
         fi = np.flatnonzero(inside)
-        bi, ni = fi // (M * N), fi % N
+        row, ni = fi // N, fi % N  # row = b * M + m, non-decreasing
+        bi = row // M
         resp = self.beam.response_arcmin(np.sqrt(theta2.ravel()[fi]))
         with np.errstate(divide="ignore", invalid="ignore"):
             tt = whole_seconds(tau_nb[bi, ni] / (resp * resp))
         good = (resp > 0) & (tt <= caps[bi])
-        fi, bi, ni, resp, tt = fi[good], bi[good], ni[good], resp[good], tt[good]
-        t = np.full(theta2.shape, np.inf)
-        t.ravel()[fi] = tt
-        pw = np.zeros(theta2.shape)
-        pw.ravel()[fi] = p_nb[bi, ni] * resp if self.objective != "rate-unweighted" else p_nb[bi, ni]
+        row, bi, ni, resp, tt = row[good], bi[good], ni[good], resp[good], tt[good]
+        pw = p_nb[bi, ni] * resp if self.objective != "rate-unweighted" else p_nb[bi, ni]
+        has = np.bincount(row, minlength=R) > 0
         if self.claim == "all":
-            tmax = np.max(np.where(np.isfinite(t), t, -np.inf), axis=-1)
+            tmax = np.full(R, -np.inf)
+            if row.size:
+                starts = np.flatnonzero(np.r_[True, row[1:] != row[:-1]])
+                tmax[row[starts]] = np.maximum.reduceat(tt, starts)
             T = np.maximum(self.tmin, tmax)
-            score = self._objective(pw.sum(-1), T)
-            score = np.where(np.isfinite(tmax), score, -np.inf)
-            return score, T, tmax
-        # sort each centre's neighbours by time (whole seconds <= the cap: exact in float32)
-        order = np.argsort(t.astype(np.float32), axis=-1)
-        order += (np.arange(B * M, dtype=order.dtype) * N).reshape(B, M, 1)
-        ts = np.take(t.ravel(), order)
-        P = np.cumsum(np.take(pw.ravel(), order), axis=-1)
-        T = np.maximum(self.tmin, ts)
-        s = np.where(np.isfinite(ts), self._objective(P, T), -np.inf)
-        k = np.argmax(s, axis=-1)[..., None]
-        tk = np.take_along_axis(ts, k, -1)[..., 0]
-        return np.take_along_axis(s, k, -1)[..., 0], np.maximum(self.tmin, tk), tk
+            score = np.where(has, self._objective(np.bincount(row, weights=pw, minlength=R), T), -np.inf)
+            shape = (B, M)
+            return score.reshape(shape), T.reshape(shape), tmax.reshape(shape)
+        quick = tt <= self.tmin
+        P0 = np.bincount(row[quick], weights=pw[quick], minlength=R)
+        score = np.where(P0 > 0, self._objective(P0, np.full(R, self.tmin)), -np.inf)
+        thr = np.where(P0 > 0, self.tmin, np.inf)
+        slow = ~quick
+        if slow.any():
+            rs, ts, ps = row[slow], tt[slow], pw[slow]
+            order = np.argsort(rs.astype(np.int64) * (int(ts.max()) + 1) + ts.astype(np.int64), kind="stable")
+            rs, ts, ps = rs[order], ts[order], ps[order]
+            csum = np.cumsum(ps)
+            first = np.searchsorted(rs, rs, side="left")
+            P = csum - np.where(first > 0, csum[first - 1], 0.0) + P0[rs]
+            s = self._objective(P, ts)
+            best = np.full(R, -np.inf)
+            np.maximum.at(best, rs, s)
+            win = np.flatnonzero((s == best[rs]) & (s > score[rs]))
+            who, k = np.unique(rs[win], return_index=True)  # the first (fastest) of equal scores
+            score[who], thr[who] = best[who], ts[win[k]]
+        thr = np.where(has, thr, np.inf)
+        shape = (B, M)
+        return score.reshape(shape), np.maximum(self.tmin, thr).reshape(shape), thr.reshape(shape)
 
     def _objective(self, P, T):
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -267,7 +282,7 @@ class BeamSearch:
         return ub
 
     # -- search ------------------------------------------------------------------------------
-    def evaluate(self, seeds, neighbours, vec, prob, tau, alive, cap, full=True):
+    def evaluate(self, seeds, neighbours, vec, prob, tau, alive, cap, full=True, also=None):
         """Best centre for each seed.
 
         Parameters
@@ -285,6 +300,9 @@ class BeamSearch:
             Full search (grid, nearby galaxies, refinement); otherwise a quick one
             that tries only the seed and the closest few galaxies (a lower bound
             on the full search's score).
+        also : array (B, 3), optional
+            One more centre to try for each seed (e.g. its last best centre, so the
+            search never returns less than that centre scores now); NaN rows: none.
 
         Returns
         -------
@@ -308,12 +326,13 @@ class BeamSearch:
                 stop += 1
             idx = order[start:stop]
             n = max(sizes[idx].max(), 1)
-            s, t, c = self._evaluate_batch(seeds[idx], [live[i] for i in idx], n, vec, prob, tau, cap, full)
+            s, t, c = self._evaluate_batch(seeds[idx], [live[i] for i in idx], n, vec, prob, tau, cap, full,
+                                           None if also is None else also[idx])
             score[idx], T[idx], centres[idx] = s, t, c
             start = stop
         return score, T, centres
 
-    def _evaluate_batch(self, seeds, live, n, vec, prob, tau, cap, full):
+    def _evaluate_batch(self, seeds, live, n, vec, prob, tau, cap, full, also=None):
         """Search a batch in the gnomonic plane of each seed (arcmin, float32).
 
         Offsets in that plane differ from angles on the sky by a relative
@@ -351,6 +370,15 @@ class BeamSearch:
             valid = np.take_along_axis(rho, pick, 1) <= r
             cx = np.concatenate([cx, np.where(valid, np.take_along_axis(gx, pick, 1), 0)], axis=1)
             cy = np.concatenate([cy, np.where(valid, np.take_along_axis(gy, pick, 1), 0)], axis=1)
+        if also is not None:  # one more centre per seed, in the same plane (the seed where none)
+            ok = np.isfinite(also).all(axis=1)
+            a = np.where(ok[:, None], also, seed_vec)
+            wa = np.einsum("bk,bk->b", a, seed_vec)
+            ax = (np.einsum("bk,bk->b", a, east) / wa / _ARCMIN).astype(np.float32)
+            ay = (np.einsum("bk,bk->b", a, north) / wa / _ARCMIN).astype(np.float32)
+            inside = np.hypot(ax, ay) <= r * (1 + 1e-6)
+            cx = np.concatenate([cx, np.where(inside, ax, 0)[:, None]], axis=1)
+            cy = np.concatenate([cy, np.where(inside, ay, 0)[:, None]], axis=1)
         s, T, _ = score(cx, cy)
         rows = np.arange(B)
         best = np.argmax(s, axis=1)

@@ -39,6 +39,25 @@ HEALPix order coarser for VLA S) is 2.5x faster in dense fields but lost up to 0
 the probability covered on a clustered field, so it stays at 0.5."""
 
 
+GRID_SPACING = 0.35
+"""Side of the HEALPix pixels whose centres are the grid planner's candidate beam centres,
+over the cut radius (the pixel side is just below it)."""
+
+GRID_SLACK = 0.5
+"""A grid centre's score times (1 + this) is its priority until it is refined (a guess of
+what the refinement can add): the larger, the more centres are refined before each pick."""
+
+GRID_REFINE_LEVELS = 6
+"""Least number of step halvings of the grid planner's pattern search (from half a pixel)."""
+
+GRID_GALAXY_CENTRES = True
+"""The galaxies' positions are candidate centres too."""
+
+GRID_MIN_GALAXIES = 2000
+"""With the speed-ups on, problems of at least this many galaxies use the grid planner
+(if the shift radius is at least the cut radius); smaller ones the seed search."""
+
+
 @dataclass
 class Problem:
     """Galaxies of the credible region, ready for the search (plain arrays)."""
@@ -145,6 +164,8 @@ def plan_piso(problem, search: BeamSearch, budget_s, *, fast=True):
     n = len(problem)
     if n == 0:
         return []
+    if fast and n >= GRID_MIN_GALAXIES and search.shift_arcmin >= search.cut_arcmin:
+        return _plan_grid(problem, search, budget_s)
     vec, prob = problem.vec, problem.prob
     tau = _tau(problem, search)
     alive = prob > 0
@@ -192,7 +213,9 @@ def plan_piso(problem, search: BeamSearch, budget_s, *, fast=True):
 
     def search_full(ks):
         ks = np.unique(np.asarray(ks, dtype=np.intp))
-        s, T, c = search.evaluate(seeds[ks], [neighbours(k) for k in ks], vec, prob, tau, alive, cap())
+        # fast: the last centre is tried too, so a search never scores below it
+        also = np.where((tier[ks] > 0)[:, None], centre[ks], np.nan) if fast else None
+        s, T, c = search.evaluate(seeds[ks], [neighbours(k) for k in ks], vec, prob, tau, alive, cap(), also=also)
         score_of[ks], T_of[ks], centre[ks], at_centre[ks] = s, T, c, s
         push(ks, s, 2)
 
@@ -206,6 +229,11 @@ def plan_piso(problem, search: BeamSearch, budget_s, *, fast=True):
         else:
             s, T = search.rescore(centre[ks], [neighbours(k) for k in ks], vec, prob, tau, alive, cap())
         T_of[ks], at_centre[ks] = T, s
+        if fast:
+            # a full search's best that still scores as much is still the best (scores only fall)
+            exact = (tier[ks] == 2) & (s >= score_of[ks])
+            push(ks[exact], score_of[ks[exact]], 2)
+            ks, s = ks[~exact], s[~exact]
         push(ks, np.maximum(s, score_of[ks]) if keep_old else s, 1)
 
     def estimate_touched(ks, claimed):
@@ -223,6 +251,9 @@ def plan_piso(problem, search: BeamSearch, budget_s, *, fast=True):
         hit |= T_of[ks] > cap()  # the time left now cuts their claim: re-score those too
         estimate(ks[hit], keep_old=True)
         rest = ks[~hit]
+        exact = (tier[rest] == 2) & (at_centre[rest] >= score_of[rest])
+        push(rest[exact], score_of[rest[exact]], 2)  # nothing inside their cut changed
+        rest = rest[~exact]
         push(rest, np.maximum(at_centre[rest], score_of[rest]), 1)
 
     chosen = []
@@ -233,16 +264,21 @@ def plan_piso(problem, search: BeamSearch, budget_s, *, fast=True):
             heapq.heappop(heap)
             continue
         if level < 2:
-            todo = []
+            # Search the stale entries at the top. fast: only those whose bound beats the best
+            # score already reachable (``floor``, a popped candidate's score at its centre, which
+            # its search cannot go below); the others may never need a search.
+            todo, floor = [], -np.inf
             while heap and len(todo) < batch:
-                _, k, ver, level = heap[0]
+                negp, k, ver, level = heap[0]
                 if ver != version[k]:
                     heapq.heappop(heap)
-                elif level == 2:
+                elif level == 2 or (fast and todo and -negp < floor):
                     break
                 else:
                     heapq.heappop(heap)
                     todo.append(k)
+                    if level == 1:
+                        floor = max(floor, at_centre[k])
             search_full(todo)
             continue
         heapq.heappop(heap)
@@ -270,6 +306,253 @@ def plan_piso(problem, search: BeamSearch, budget_s, *, fast=True):
         too_long = np.flatnonzero((tier > 0) & (T_of > remaining))
         if remaining >= search.tmin:
             estimate(too_long, keep_old=False)
+    return chosen
+
+
+def _grid_centres(vec, search):
+    """Candidate centres: HEALPix pixel centres (side <= :data:`GRID_SPACING` x the cut radius)
+    within the cut radius of a galaxy, and the galaxies themselves. Returns unit vectors (C, 3)."""
+    import astropy.units as u
+    import astropy_healpix as ah
+
+    side = GRID_SPACING * max(search.cut_arcmin, 1e-3)
+    nside = 2 ** int(np.clip(np.ceil(np.log2(58.6 * 60 / side)), 0, 29))
+    lon = np.arctan2(vec[:, 1], vec[:, 0])
+    lat = np.arcsin(np.clip(vec[:, 2], -1, 1))
+    pix = np.unique(ah.lonlat_to_healpix(lon * u.rad, lat * u.rad, nside, order="nested"))
+    # grow by rings of neighbours until every pixel centre within the cut of a galaxy is in
+    rings = int(np.ceil(search.cut_arcmin / (58.6 * 60 / nside) * 1.2)) + 1
+    seen = np.zeros(12 * nside**2, bool) if nside <= 1024 else None
+    if seen is not None:
+        seen[pix] = True
+    front = pix
+    for _ in range(rings):
+        with np.errstate(invalid="ignore"):
+            nb = ah.neighbours(front, nside, order="nested").ravel()
+        nb = nb[nb >= 0]
+        if seen is not None:
+            front = np.unique(nb[~seen[nb]])
+            seen[front] = True
+        else:
+            nb = np.unique(nb)
+            pos = np.minimum(np.searchsorted(pix, nb), pix.size - 1)
+            front = nb[pix[pos] != nb]
+            pix = np.union1d(pix, front)
+        if front.size == 0:
+            break
+    if seen is not None:
+        pix = np.flatnonzero(seen)
+    plon, plat = ah.healpix_to_lonlat(pix, nside, order="nested")
+    cv = np.stack([np.cos(plat.value) * np.cos(plon.value), np.cos(plat.value) * np.sin(plon.value),
+                   np.sin(plat.value)], axis=1)
+    return (np.concatenate([cv, vec]) if GRID_GALAXY_CENTRES else cv), side
+
+
+class _CentreScores:
+    """Fixed candidate centres and their galaxies inside the cut, scored in flat arrays.
+
+    Each pair's response, time and weight are computed once; pairs are sorted by
+    (centre, time), so a score with the galaxies left and a cap is a masked cumulative
+    sum per centre. Scores at a fixed centre only fall as galaxies go and the cap
+    shrinks, which is what the lazy greedy of :func:`_plan_grid` relies on.
+    """
+
+    def __init__(self, search, centres, vec, prob, tau, tmax):
+        radius = chord_of_arcmin(search.cut_arcmin * (1 + 1e-9))
+        self.tree = cKDTree(centres)
+        pairs = self.tree.sparse_distance_matrix(cKDTree(vec), radius, output_type="ndarray")
+        i, j = pairs["i"].astype(np.int64), pairs["j"].astype(np.intp)
+        chord = pairs["v"]
+        theta = 2 * np.arcsin(np.clip(chord / 2, 0, 1)) / (np.pi / (180 * 60))
+        ok = theta <= search.cut_arcmin
+        resp = np.where(ok, search.beam.response_arcmin(np.minimum(theta, search.cut_arcmin)), 0.0)
+        with np.errstate(divide="ignore"):
+            t = whole_seconds(tau[j] / resp**2)
+        keep = ok & (resp > 0) & (t <= tmax) & (prob[j] > 0)
+        i, j, resp, t = i[keep], j[keep], resp[keep], t[keep]
+        order = np.argsort(i * (int(t.max(initial=0)) + 1) + t.astype(np.int64))
+        self.centre_of, self.gal, self.t = i[order], j[order], t[order]
+        resp = resp[order]
+        self.pw = prob[self.gal] * (resp if search.objective != "rate-unweighted" else 1.0)
+        self.ptr = np.searchsorted(self.centre_of, np.arange(len(centres) + 1))
+        self.search, self.tmax, self.radius = search, tmax, radius
+
+    def centres_of(self, points):
+        """Centres whose cut holds any of the unit vectors ``points`` (P, 3)."""
+        hits = self.tree.query_ball_point(points, self.radius, return_sorted=False)
+        return np.unique(np.concatenate([np.asarray(h, dtype=np.intp) for h in hits] + [np.zeros(0, np.intp)]))
+
+    def bounds(self):
+        """Scores that no later score at a centre exceeds: all its galaxies at :math:`T_\\mathrm{min}`."""
+        P = np.bincount(self.centre_of, weights=self.pw, minlength=self.ptr.size - 1)
+        return np.where(P > 0, self.search._objective(P, np.full(P.size, self.search.tmin)), -np.inf)
+
+    def score(self, cs, alive, cap):
+        """Scores and times (B,) of centres ``cs`` with the galaxies ``alive`` and time cap ``cap``."""
+        search = self.search
+        cs = np.asarray(cs, dtype=np.intp)
+        B = cs.size
+        score, T = np.full(B, -np.inf), np.full(B, np.inf)
+        counts = self.ptr[cs + 1] - self.ptr[cs]
+        if B == 0 or counts.sum() == 0:
+            return score, T
+        owner = np.repeat(np.arange(B), counts)
+        pos = np.repeat(self.ptr[cs] - np.cumsum(counts) + counts, counts) + np.arange(counts.sum())
+        keep = alive[self.gal[pos]] & (self.t[pos] <= cap)
+        owner, pos = owner[keep], pos[keep]
+        if owner.size == 0:
+            return score, T
+        t, pw = self.t[pos], self.pw[pos]
+        starts = np.flatnonzero(np.r_[True, owner[1:] != owner[:-1]])
+        who = owner[starts]
+        if search.claim == "all":
+            tmax = np.maximum.reduceat(t, starts)
+            T[who] = np.maximum(search.tmin, tmax)
+            score[who] = search._objective(np.add.reduceat(pw, starts), T[who])
+            return score, T
+        csum = np.cumsum(pw)
+        before = np.repeat(np.r_[0.0, csum[starts[1:] - 1]], np.diff(np.r_[starts, owner.size]))
+        s = search._objective(csum - before, np.maximum(search.tmin, t))
+        best = np.maximum.reduceat(s, starts)
+        score[who] = best
+        at = np.flatnonzero(s == np.repeat(best, np.diff(np.r_[starts, owner.size])))
+        first = np.r_[True, owner[at[1:]] != owner[at[:-1]]]  # the first (fastest) of equal scores
+        T[owner[at[first]]] = np.maximum(search.tmin, t[at[first]])
+        return score, T
+
+
+def _refine(search, centres, step, tree, vec, prob, tau, alive, cap, levels):
+    """Pattern search (8 directions, step halving from ``step / 2``) from each of ``centres``
+    (B, 3), with exact scores. Returns the centres, scores and times reached."""
+    from .placement import _tangent_basis
+
+    B = len(centres)
+    lists = tree.query_ball_point(centres, chord_of_arcmin(search.cut_arcmin + 2 * step), return_sorted=False)
+    live = [np.asarray(x, dtype=np.intp) for x in lists]
+    live = [x[alive[x]] for x in live]
+    n = max(1, max(x.size for x in live))
+    nb = np.zeros((B, n), dtype=np.intp)
+    ok = np.zeros((B, n), dtype=bool)
+    for i, x in enumerate(live):
+        nb[i, :x.size] = x
+        ok[i, :x.size] = True
+    caps = np.full(B, cap)
+    east, north = _tangent_basis(centres)
+    ang = np.arange(8) * np.pi / 4
+    d = np.cos(ang)[None, :, None] * east[:, None, :] + np.sin(ang)[None, :, None] * north[:, None, :]
+    s, T, _ = search._score(centres[:, None, :], nb, ok, caps, vec, prob, tau)
+    best, T_best, centre = s[:, 0], T[:, 0], centres.copy()
+    rows = np.arange(B)
+    h = 0.5 * step * np.pi / (180 * 60)
+    for _ in range(levels):
+        trial = centre[:, None, :] + h * d
+        trial /= np.linalg.norm(trial, axis=2, keepdims=True)
+        s, T, _ = search._score(trial, nb, ok, caps, vec, prob, tau)
+        j = np.argmax(s, axis=1)
+        better = s[rows, j] > best
+        best = np.where(better, s[rows, j], best)
+        T_best = np.where(better, T[rows, j], T_best)
+        centre = np.where(better[:, None], trial[rows, j], centre)
+        h *= 0.5
+    return centre, best, T_best
+
+
+def _plan_grid(problem, search, budget_s):
+    """Lazy greedy over fixed candidate centres (:func:`_grid_centres`), the chosen centre
+    refined by a pattern search before it is taken.
+
+    A candidate's score at its centre can only fall as galaxies are claimed and the time
+    left shrinks, so a max-heap of possibly stale scores is exact: only a stale entry that
+    reaches the top is re-scored (in batches), and a current one at the top is the best.
+    The pairs, centres and first scores are kept on ``problem`` for the re-plan rounds.
+    """
+    vec, prob = problem.vec, problem.prob
+    tau = _tau(problem, search)
+    alive = prob > 0
+    remaining = float(budget_s)
+    cap = lambda: min(search.cap, remaining)  # noqa: E731
+    key = (search.cut_arcmin, search.objective, search.claim, id(search.beam), search.tmin)
+    cached = problem.__dict__.get("_grid")
+    if cached is not None and cached[0] == key and cached[1] >= cap() and np.array_equal(cached[2], tau):
+        _, _, _, centres, side, table, tree, s0, T0 = cached
+        score_of, T_of = s0.copy(), T0.copy()
+    else:
+        centres, side = _grid_centres(vec, search)
+        table = _CentreScores(search, centres, vec, prob, tau, cap())
+        tree = cKDTree(vec)
+        score_of, T_of = table.bounds(), np.full(len(centres), np.inf)  # bounds: stale until scored
+        problem.__dict__["_grid"] = (key, cap(), tau, centres, side, table, tree, score_of.copy(), T_of.copy())
+    version = np.zeros(len(centres), np.int64)
+    stale = np.ones(len(centres), bool)  # the first scores are bounds (or a run with more time)
+    heap = [(-s, int(c), 0) for c, s in enumerate(score_of.tolist()) if s > -np.inf]
+    heapq.heapify(heap)
+    refined = np.zeros(len(centres), bool)  # score_of/T_of are those at ``moved``
+    moved = np.zeros((len(centres), 3))
+    levels = max(search.refine_levels, GRID_REFINE_LEVELS)
+    chosen = []
+    batch, refine_batch = 256, 16
+    while heap and remaining >= search.tmin:
+        negs, c, ver = heap[0]
+        if ver != version[c]:
+            heapq.heappop(heap)
+            continue
+        if stale[c] or T_of[c] > cap():
+            todo = []
+            while heap and len(todo) < batch:
+                negs, c, ver = heap[0]
+                if ver != version[c]:
+                    heapq.heappop(heap)
+                elif stale[c] or T_of[c] > cap():
+                    heapq.heappop(heap)
+                    todo.append(c)
+                else:
+                    break
+            todo = np.asarray(todo, dtype=np.intp)
+            s, T = table.score(todo, alive, cap())
+            score_of[todo], T_of[todo], stale[todo], refined[todo] = s, T, False, False
+            version[todo] += 1
+            for ck, sk in zip(todo.tolist(), (s * (1 + GRID_SLACK)).tolist()):
+                if sk > -np.inf:
+                    heapq.heappush(heap, (-sk, ck, int(version[ck])))
+            continue
+        if not refined[c]:  # current grid scores at the top: refine them, and back in the queue
+            todo = []
+            while heap and len(todo) < refine_batch:
+                negs, c, ver = heap[0]
+                if ver != version[c]:
+                    heapq.heappop(heap)
+                elif stale[c] or T_of[c] > cap() or refined[c]:
+                    break
+                else:
+                    heapq.heappop(heap)
+                    todo.append(c)
+            todo = np.asarray(todo, dtype=np.intp)
+            at, s, T = _refine(search, centres[todo], side, tree, vec, prob, tau, alive, cap(), levels)
+            refined[todo], moved[todo], score_of[todo], T_of[todo] = True, at, s, T
+            version[todo] += 1
+            for ck, sk in zip(todo.tolist(), s.tolist()):
+                if sk > -np.inf:
+                    heapq.heappush(heap, (-sk, ck, int(version[ck])))
+            continue
+        heapq.heappop(heap)
+        version[c] += 1
+        at = moved[c]
+        nb = np.asarray(tree.query_ball_point(at, chord_of_arcmin(search.cut_arcmin * (1 + 1e-9))), dtype=np.intp)
+        placed = _fit_window(search, problem, at, nb, vec, prob, tau, alive, cap())
+        if placed is None or placed.members.size == 0 or placed.exposure_s > remaining + 1e-9:
+            continue  # this centre cannot be observed in its galaxies' windows: dropped
+        if placed.score < score_of[c] * (1 - 1e-9) and placed.exposure_s == T_of[c]:
+            # a galaxy claimed since went out of the refined beam: queue it with what it scores now
+            score_of[c] = placed.score
+            heapq.heappush(heap, (-placed.score, c, int(version[c])))
+            continue
+        m = placed.members
+        placed.seed = int(problem.index[m[np.argmax(prob[m] * placed.response)]])
+        chosen.append(placed)
+        alive[m] = False
+        remaining -= placed.exposure_s
+        touched = table.centres_of(vec[m])
+        stale[touched], refined[touched] = True, False
     return chosen
 
 
