@@ -47,13 +47,13 @@ GRID_SLACK = 0.5
 """A grid centre's score times (1 + this) is its priority until it is refined (a guess of
 what the refinement can add): the larger, the more centres are refined before each pick."""
 
-GRID_REFINE_LEVELS = 6
+GRID_REFINE_LEVELS = 9
 """Least number of step halvings of the grid planner's pattern search (from half a pixel)."""
 
 GRID_GALAXY_CENTRES = True
 """The galaxies' positions are candidate centres too."""
 
-GRID_MIN_GALAXIES = 2000
+GRID_MIN_GALAXIES = 5000
 """With the speed-ups on, problems of at least this many galaxies use the grid planner
 (if the shift radius is at least the cut radius); smaller ones the seed search."""
 
@@ -371,7 +371,9 @@ class _CentreScores:
         keep = ok & (resp > 0) & (t <= tmax) & (prob[j] > 0)
         i, j, resp, t = i[keep], j[keep], resp[keep], t[keep]
         order = np.argsort(i * (int(t.max(initial=0)) + 1) + t.astype(np.int64))
-        self.centre_of, self.gal, self.t = i[order], j[order], t[order]
+        # int32 indices and float32 times (whole seconds, exact below 2**24 s) keep the pairs small
+        self.centre_of, self.gal = i[order].astype(np.int32), j[order].astype(np.int32)
+        self.t = t[order].astype(np.float32)
         resp = resp[order]
         self.pw = prob[self.gal] * (resp if search.objective != "rate-unweighted" else 1.0)
         self.ptr = np.searchsorted(self.centre_of, np.arange(len(centres) + 1))
