@@ -53,6 +53,10 @@ GRID_REFINE_LEVELS = 9
 GRID_GALAXY_CENTRES = True
 """The galaxies' positions are candidate centres too."""
 
+GRID_MAX_PAIRS = 200
+"""The grid planner gives way to the seed search above this many galaxies per candidate
+centre on average (S240422ed with 1e5 galaxies and MeerKAT's beam: ~600)."""
+
 GRID_MIN_GALAXIES = 5000
 """With the speed-ups on, problems of at least this many galaxies use the grid planner
 (if the shift radius is at least the cut radius); smaller ones the seed search."""
@@ -165,7 +169,9 @@ def plan_piso(problem, search: BeamSearch, budget_s, *, fast=True):
     if n == 0:
         return []
     if fast and n >= GRID_MIN_GALAXIES and search.shift_arcmin >= search.cut_arcmin:
-        return _plan_grid(problem, search, budget_s)
+        beams = _plan_grid(problem, search, budget_s)
+        if beams is not None:
+            return beams
     vec, prob = problem.vec, problem.prob
     tau = _tau(problem, search)
     alive = prob > 0
@@ -467,6 +473,7 @@ def _plan_grid(problem, search, budget_s):
     left shrinks, so a max-heap of possibly stale scores is exact: only a stale entry that
     reaches the top is re-scored (in batches), and a current one at the top is the best.
     The pairs, centres and first scores are kept on ``problem`` for the re-plan rounds.
+    Returns None (use the seed search) when the centres hold too many galaxies each.
     """
     vec, prob = problem.vec, problem.prob
     tau = _tau(problem, search)
@@ -480,8 +487,11 @@ def _plan_grid(problem, search, budget_s):
         score_of, T_of = s0.copy(), T0.copy()
     else:
         centres, side = _grid_centres(vec, search)
-        table = _CentreScores(search, centres, vec, prob, tau, cap())
         tree = cKDTree(vec)
+        pairs = cKDTree(centres).count_neighbors(tree, chord_of_arcmin(search.cut_arcmin))
+        if pairs > GRID_MAX_PAIRS * len(centres):
+            return None  # hundreds of galaxies per beam: the seed search is faster
+        table = _CentreScores(search, centres, vec, prob, tau, cap())
         score_of, T_of = table.bounds(), np.full(len(centres), np.inf)  # bounds: stale until scored
         problem.__dict__["_grid"] = (key, cap(), tau, centres, side, table, tree, score_of.copy(), T_of.copy())
     version = np.zeros(len(centres), np.int64)
