@@ -118,6 +118,7 @@ def test_fast_planner_covers_what_the_reference_does(n, radius_deg, budget_h, be
 
     if n >= 2000:  # the grid planner, as for the big problems (kept small here for time)
         monkeypatch.setattr(piso.planner, "GRID_MIN_GALAXIES", 2000)
+        monkeypatch.setattr(piso.planner, "GRID_MAX_PAIRS", np.inf)  # the dense case too
     problem = _clustered_problem(n, n, radius_deg)
     search = BeamSearch(VLA_S if beam == "vla" else MEERKAT_L, ExposureModel(minimum=60 * u.s))
     budget = budget_h * 3600
