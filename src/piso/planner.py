@@ -57,9 +57,13 @@ GRID_MAX_PAIRS = 200
 """The grid planner gives way to the seed search above this many galaxies per candidate
 centre on average (S240422ed with 1e5 galaxies and MeerKAT's beam: ~600)."""
 
-GRID_MIN_GALAXIES = 5000
+GRID_MIN_GALAXIES = None
 """With the speed-ups on, problems of at least this many galaxies use the grid planner
-(if the shift radius is at least the cut radius); smaller ones the seed search."""
+(if the shift radius is at least the cut radius); smaller ones the seed search. ``None``
+(the default): never. On the real benchmark cases (fixed start, 7.5 h) the grid planner
+covered less than the seed search (dense GW170817 + 1e4, VLA S: 0.9503 against 0.9996;
+S190425z + 1e5, MeerKAT L: 0.2206 against 0.2306) and was slower on S190425z + 1e5,
+VLA S (19 s and 900 MB against 4.8 s and 300 MB), so it is opt-in until it is as good."""
 
 
 @dataclass
@@ -168,7 +172,7 @@ def plan_piso(problem, search: BeamSearch, budget_s, *, fast=True):
     n = len(problem)
     if n == 0:
         return []
-    if fast and n >= GRID_MIN_GALAXIES and search.shift_arcmin >= search.cut_arcmin:
+    if fast and GRID_MIN_GALAXIES is not None and n >= GRID_MIN_GALAXIES and search.shift_arcmin >= search.cut_arcmin:
         beams = _plan_grid(problem, search, budget_s)
         if beams is not None:
             return beams
