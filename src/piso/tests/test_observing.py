@@ -8,7 +8,6 @@ from pathlib import Path
 import astropy.units as u
 import numpy as np
 import pytest
-from astropy.table import Table
 from astropy.time import Time
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -16,7 +15,6 @@ from hypothesis import strategies as st
 from piso.plan import GALAXY_FIELDS, Plan, Pointing
 from piso.schedule import ScheduleSettings, schedule_plan, split_exposure
 from piso.telescopes import get_telescope
-from piso.visibility import rise_set
 
 VLA = get_telescope("vla")
 START = Time("2026-12-14T11:00:00")
@@ -177,91 +175,9 @@ def _check_whole(plan):
         assert np.all(np.asarray(p.galaxies["time_needed_s"], float) <= p.exposure_s + 1e-6)
 
 
-# --- real maps: whole pointings, budget, summary = tables, the start rule ----------------
-
-CASES = [  # (map, telescope, band, calibrators): a fast representative subset
-    ("S230518hbayestar.multiorder.fits", "vla", "S", True),
-    ("S200105ae.fits.gz", "vla", "S", False),
-    ("S200105ae.fits.gz", "meerkat", "L", True),
-]
-
-
-@pytest.fixture(scope="module")
-def real_plans(skymaps):
-    from piso.calibrators.select import CalibratorSettings
-    from piso.catalogs.synthetic import uniform_in_volume
-    from piso.localization import Localization
-    from piso.pipeline import PlanRequest, observe, prepare
-
-    out = {}
-    for name, tel, band, cal in CASES:
-        path = skymaps / name
-        if not path.exists():
-            continue
-        cat = uniform_in_volume(Localization.read(path), 20_000, seed=1)
-        inputs = prepare(PlanRequest(skymap=str(path), catalog=cat, telescope=tel, band=band))
-        sset = ScheduleSettings(start=Time("2026-12-15T00:00:00"),
-                                calibrators=CalibratorSettings(band=band) if cal else None, max_seconds=0.3)
-        out[name, tel, band, cal] = observe(inputs, "piso", sset, iterations=2)
-    if not out:
-        pytest.skip("no shared sky maps")
-    return out
-
-
-def _recount(doc_pointings, doc_scans):
-    return {"n_pointings": len(doc_pointings), "n_scans": len(doc_scans),
-            "n_calibrator_scans": sum(1 for s in doc_scans if s["kind"] != "target"),
-            "n_galaxies": sum(len(p["galaxies"]) for p in doc_pointings),
-            "probability": sum(g["probability"] for p in doc_pointings for g in p["galaxies"])}
-
-
-def test_real_blocks_whole_within_budget_and_summary_equals_tables(real_plans, tmp_path):
-    for key, plan in real_plans.items():
-        s = plan.summary
-        assert plan.pointings, key
-        _check_whole(plan)
-        assert (Time(s["end_utc"]) - Time(s["start_utc"])).sec <= s["time_budget_s"] + 1e-6
-        assert s["total_exposure_s"] + s["total_slew_s"] + s["idle_s"] + s["total_calibrator_s"] \
-            + s["setup_s"] <= s["time_budget_s"] + 1e-6
-        # the summary recomputed from the files' tables, JSON and ECSV alike
-        plan.write(tmp_path / "p.json", force=True)
-        plan.write(tmp_path / "p.ecsv", force=True)
-        doc = json.loads((tmp_path / "p.json").read_text())
-        for k, v in _recount(doc["pointings"], doc["scans"]).items():
-            assert s[k] == pytest.approx(v, rel=1e-12, abs=1e-15), (key, k)
-        t = Table.read(tmp_path / "p.ecsv", format="ascii.ecsv")
-        assert t["exposure_s"].unit == u.s and t["az_start_deg"].unit == u.deg
-        assert s["n_scans"] == len(t) and s["n_calibrator_scans"] == int(np.sum(t["kind"] != "target"))
-        assert s["n_pointings"] == len(t.meta["pointings"]["name"])
-        assert s["probability"] == pytest.approx(float(np.sum(t.meta["galaxies"]["probability"])), rel=1e-12)
-        back = Plan.read(tmp_path / "p.ecsv")
-        assert [p.name for p in back.pointings] == [p.name for p in plan.pointings]
-        assert [(x.name, x.kind, x.start_utc) for x in back.scans] == [
-            (x.name, x.kind, x.start_utc[:23]) for x in plan.scans]
-
-
-def test_first_target_is_earliest_setting_with_calibrators(real_plans):
-    """The paper's start rule, calibrators on: the first target scan is the earliest-setting of
-    the kept pointings that are up at the block start."""
-    checked = 0
-    for key, plan in real_plans.items():
-        if not key[3]:
-            continue
-        tel = get_telescope(key[1])
-        start = Time(plan.summary["start_utc"])
-        ra = [p.ra_deg for p in plan.pointings]
-        dec = [p.dec_deg for p in plan.pointings]
-        vis = rise_set(tel, ra, dec, start)
-        up = np.asarray(vis.up_at_start, bool)
-        if not up.any():
-            continue
-        set_jd = np.where(vis.always_up, np.inf, np.ma.filled(vis.set.jd, np.inf))
-        first = next(s.pointing for s in plan.scans if s.kind == "target")
-        earliest = plan.pointings[int(np.flatnonzero(up)[np.argmin(set_jd[up])])].name
-        assert first == earliest, key
-        checked += 1
-    assert checked
-
+# --- plan files ---------------------------------------------------------------------------
+# (the real-map blocks -- whole, reached, within budget, summary = tables, the start rule,
+# growing with the budget -- are checked on every shared map in test_block_all_maps.py)
 
 def test_old_json_plans_still_read(tmp_path):
     """Version 1 JSON (one row per scan under "pointings", split parts sharing a name)."""
@@ -316,37 +232,7 @@ def test_auto_start_maximises_observable_probability(skymaps):
     assert got >= AUTO_SHARE * grid.max() - 1e-9 and "auto" in how or "now" in how
 
 
-def test_covered_probability_grows_with_the_budget(skymaps):
-    """--time 2h, 4h, 7.5h, 12h on a shared map (same start, no calibrators): never less."""
-    from piso.catalogs.synthetic import uniform_in_volume
-    from piso.localization import Localization
-    from piso.pipeline import PlanRequest, observe, prepare
-
-    path = skymaps / "S230518hbayestar.multiorder.fits"
-    if not path.exists():
-        pytest.skip("map missing")
-    cat = uniform_in_volume(Localization.read(path), 5000, seed=1)
-    got = []
-    for hours in (2, 4, 7.5, 12):
-        inputs = prepare(PlanRequest(skymap=str(path), catalog=cat, time_budget=hours * u.h))
-        plan = observe(inputs, "piso", ScheduleSettings(start=Time("2026-12-15T00:00:00"), max_seconds=0.2),
-                       iterations=1)
-        _check_whole(plan)
-        got.append(plan.probability)
-    assert all(b >= a - 1e-12 for a, b in zip(got, got[1:])), got
-
-
-# --- re-plan rounds and the calibrator cache (issue 10 item 4, issue 12) -------------------
-
-def test_replan_never_shrinks_below_what_the_block_used(real_plans):
-    """Each re-plan round selects at least the target time the previous schedule placed,
-    and the plan kept is the best round."""
-    for key, plan in real_plans.items():
-        rounds = plan.summary["replan_iterations"]
-        for prev, r in zip(rounds, rounds[1:]):
-            assert r["selection_budget_s"] >= np.floor(prev["exposure_s"]) - 1e-6, (key, rounds)
-        assert plan.probability == pytest.approx(max(r["probability"] for r in rounds), rel=1e-12), key
-
+# --- the calibrator cache (issue 12) ---------------------------------------------------------
 
 def test_calibrator_cache_gives_the_same_block():
     """The per-block calibrator cache changes nothing: a block timed with a cold cache and
