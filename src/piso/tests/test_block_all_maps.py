@@ -40,13 +40,18 @@ MS = 0.01  # s: scan times are written to the millisecond
 
 _SKYMAPS = shared_data_dir() / "skymaps"
 MAPS = sorted(p.name for p in _SKYMAPS.glob("*.fits*")) if _SKYMAPS.is_dir() else []
+SLOW_MAPS = {
+}
+"""Maps whose blocks take too long for CI (CPU s measured on the 2-core machine): run only with
+``PISO_ALL_MAPS=1``."""
 NOT_MONOTONIC = {
     "MS181101ab_bayestar.multiorder.fits": "known bug (selection/re-plan, not the cut): the 12 h block "
     "covers less than the 7.5 h one",
 }
 """Maps where a longer block was measured to cover less (reported; xfail only while it does)."""
 TIMINGS = {}
-"""Wall seconds per (map, case): read back by benchmarks or a curious reader."""
+"""CPU seconds (process time: the wall time of an idle machine) per (map, catalog, telescope, case);
+written to ``$PISO_TIMINGS_FILE`` (one JSON line per map) when that is set."""
 
 
 @dataclass
@@ -133,7 +138,7 @@ def map_cases(name):
     for cname, cat in catalogs.items():
         table = {str(i): (r, d, m) for i, r, d, m in zip(cat.id, cat.ra_deg, cat.dec_deg, cat.distance_mpc)}
         for tel, band in SETUPS:
-            t0 = time.perf_counter()
+            t0 = time.process_time()
             try:
                 inputs = prepare(PlanRequest(skymap=str(path), catalog=cat, telescope=tel, band=band,
                                              distance_range=drange, time_budget=BLOCK_H * u.h))
@@ -144,20 +149,20 @@ def map_cases(name):
             pr = inputs.problem
             region = {"ra": inputs.catalog.ra_deg[pr.index], "dec": inputs.catalog.dec_deg[pr.index],
                       "distance": pr.distance_mpc, "prob": pr.prob}
-            TIMINGS[name, cname, tel, "prepare"] = time.perf_counter() - t0
+            TIMINGS[name, cname, tel, "prepare"] = time.process_time() - t0
             for cal in (False, True):
-                t0 = time.perf_counter()
+                t0 = time.process_time()
                 plan = _block(inputs, band, cal, start)
-                wall = time.perf_counter() - t0
+                wall = time.process_time() - t0
                 TIMINGS[name, cname, tel, "cal" if cal else "nocal"] = wall
                 cases.append(Case(name, cname, inputs.telescope, band, cal, plan, inputs.exposure, inputs.beam,
                                   table, region, wall))
             if cname == "synthetic" and tel == "vla":  # the budget series (no calibrators, same start)
-                t0 = time.perf_counter()
+                t0 = time.process_time()
                 grows[tel] = [Case(name, cname, inputs.telescope, band, False,
                                    _block(inputs, band, False, start, h, iterations=2), inputs.exposure, inputs.beam,
                                    table, region) for h in BUDGETS_H]
-                TIMINGS[name, cname, tel, "budgets"] = time.perf_counter() - t0
+                TIMINGS[name, cname, tel, "budgets"] = time.process_time() - t0
     if os.environ.get("PISO_TIMINGS_FILE"):
         with open(os.environ["PISO_TIMINGS_FILE"], "a") as f:
             f.write(json.dumps({" ".join(k[1:]): round(v, 1) for k, v in TIMINGS.items() if k[0] == name}
@@ -169,6 +174,8 @@ def map_cases(name):
 def cases(request):
     if request.param is None:
         pytest.skip(f"no shared sky maps at {_SKYMAPS}")
+    if request.param in SLOW_MAPS and not os.environ.get("PISO_ALL_MAPS"):
+        pytest.skip(f"slow: {SLOW_MAPS[request.param]}; set PISO_ALL_MAPS=1 to run it")
     return map_cases(request.param)[0]
 
 
