@@ -143,10 +143,10 @@ def main(argv=None):
                     r = {"map": m.split(".")[0], "tel": f"{tel} {band}", "cal": cal, "error": str(exc)[:120]}
                 rows.append(r)
                 print(" | ".join(str(r.get(c, "")) for c in cols) if "error" not in r else str(r), flush=True)
-    if a.json:
-        Path(a.json).write_text(json.dumps(rows, indent=1))
-    if a.md:
-        Path(a.md).write_text(to_markdown(rows))
+                if a.json:  # after every row: a long run can be read while it goes
+                    Path(a.json).write_text(json.dumps(rows, indent=1))
+                if a.md:
+                    Path(a.md).write_text(to_markdown(rows))
 
 
 def to_markdown(rows):

@@ -41,12 +41,19 @@ MS = 0.01  # s: scan times are written to the millisecond
 _SKYMAPS = shared_data_dir() / "skymaps"
 MAPS = sorted(p.name for p in _SKYMAPS.glob("*.fits*")) if _SKYMAPS.is_dir() else []
 SLOW_MAPS = {
+    "GW170817_skymap.fits.gz": "> 110 CPU s (a nearby event: 20 000 galaxies at 40 Mpc, ~360 short VLA pointings, "
+    "~700 in the 12 h block)",
+    "MS181101ab_bayestar.multiorder.fits": "~100 CPU s (mock BNS at 40 Mpc, ~400-650 VLA pointings)",
+    "927563_lalinference.fits.gz": "70 CPU s (BNS at 90 Mpc; MeerKAT L blocks 15-17 s each, the budget series 22 s)",
+    "18951_bayestar.fits.gz": "~45 CPU s (BNS at 69 Mpc, ~450 VLA pointings)",
 }
 """Maps whose blocks take too long for CI (CPU s measured on the 2-core machine): run only with
 ``PISO_ALL_MAPS=1``."""
 NOT_MONOTONIC = {
-    "MS181101ab_bayestar.multiorder.fits": "known bug (selection/re-plan, not the cut): the 12 h block "
-    "covers less than the 7.5 h one",
+    "MS181101ab_bayestar.multiorder.fits": "known bug in selection/re-plan (not the cut): the 12 h block "
+    "selects 648 pointings, all up for their own time, but 164 of them 'set before they can be observed' "
+    "(the region sets 9 h into the block) and both re-plan rounds select the same ones again: 484 pointings, "
+    "P 0.787 against 0.981 in 7.5 h",
 }
 """Maps where a longer block was measured to cover less (reported; xfail only while it does)."""
 TIMINGS = {}
