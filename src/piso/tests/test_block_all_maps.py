@@ -41,8 +41,8 @@ MS = 0.01  # s: scan times are written to the millisecond
 _SKYMAPS = shared_data_dir() / "skymaps"
 MAPS = sorted(p.name for p in _SKYMAPS.glob("*.fits*")) if _SKYMAPS.is_dir() else []
 SLOW_MAPS = {
-    "GW170817_skymap.fits.gz": "> 110 CPU s (a nearby event: 20 000 galaxies at 40 Mpc, ~360 short VLA pointings, "
-    "~700 in the 12 h block)",
+    "GW170817_skymap.fits.gz": "250 CPU s (a nearby event: 20 000 galaxies at 40 Mpc, ~360 short VLA pointings; "
+    "the VLA budget series 162 s, the VLA blocks 27-30 s each)",
     "MS181101ab_bayestar.multiorder.fits": "~100 CPU s (mock BNS at 40 Mpc, ~400-650 VLA pointings)",
     "927563_lalinference.fits.gz": "70 CPU s (BNS at 90 Mpc; MeerKAT L blocks 15-17 s each, the budget series 22 s)",
     "18951_bayestar.fits.gz": "~45 CPU s (BNS at 69 Mpc, ~450 VLA pointings)",
