@@ -47,7 +47,7 @@ def catalog(loc, n=20000, seed=1):
     import astropy_healpix as ah
 
     rng = np.random.default_rng(seed)
-    cells = loc.credible_area_cells(0.9)
+    cells = np.flatnonzero(loc.credible_area_cells(0.9))
     area = loc.pixel_area_sr[cells]
     pick = rng.choice(cells.size, size=n, p=area / area.sum())
     order = loc.order[cells[pick]].astype(np.int64)
@@ -95,7 +95,7 @@ def one(path, telescope, band, calibrators, hours=7.5):
 
     loc = Localization.read(path)
     inputs = prepare(PlanRequest(skymap=str(path), catalog=catalog(loc), telescope=telescope, band=band,
-                                 distance_range=None if loc.is_3d else DISTANCE_2D, time_budget=hours * u.h))
+                                 distance_range=None if loc.is_3d else tuple(x * u.Mpc for x in DISTANCE_2D), time_budget=hours * u.h))
     with mock.patch.object(Time, "now", return_value=NOW):
         start, _ = resolve_start("auto", inputs)
     settings = ScheduleSettings(start=start, calibrators=CalibratorSettings(band=band) if calibrators else None,

@@ -92,7 +92,7 @@ def _catalog_2d(loc, n, seed):
     from piso.catalogs.synthetic import synthetic_catalog
 
     rng = np.random.default_rng(seed)
-    cells = loc.credible_area_cells(0.9)
+    cells = np.flatnonzero(loc.credible_area_cells(0.9))
     area = loc.pixel_area_sr[cells]
     pick = rng.choice(cells.size, size=n, p=area / area.sum())
     order = loc.order[cells[pick]].astype(np.int64)
@@ -141,7 +141,7 @@ def map_cases(name):
     mgc = shared_data_dir() / "catalogs" / "50MGC_catalog_short.fits.gz"
     if mgc.exists():
         catalogs["50MGC"] = read_catalog(mgc)
-    drange = None if loc.is_3d else DISTANCE_2D
+    drange = None if loc.is_3d else tuple(x * u.Mpc for x in DISTANCE_2D)
     cases, grows = [], {}
     for cname, cat in catalogs.items():
         table = {str(i): (r, d, m) for i, r, d, m in zip(cat.id, cat.ra_deg, cat.dec_deg, cat.distance_mpc)}
