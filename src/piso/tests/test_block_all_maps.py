@@ -46,6 +46,8 @@ SLOW_MAPS = {
     "MS181101ab_bayestar.multiorder.fits": "~100 CPU s (mock BNS at 40 Mpc, ~400-650 VLA pointings)",
     "927563_lalinference.fits.gz": "70 CPU s (BNS at 90 Mpc; MeerKAT L blocks 15-17 s each, the budget series 22 s)",
     "18951_bayestar.fits.gz": "~45 CPU s (BNS at 69 Mpc, ~450 VLA pointings)",
+    "S190814bv_5_LALInference.v1.fits.gz": "~165 CPU s (the VLA budget series 55 s, MeerKAT L blocks 23-24 s each, "
+    "reading the NSIDE 1024 map 3 times 24 s)",
     "GW190814_PublicationSamples.multiorder.fits": "141 CPU s (the VLA budget series 71 s, MeerKAT L blocks 22 s each)",
 }
 """Maps whose blocks take too long for CI (CPU s measured on the 2-core machine): run only with
