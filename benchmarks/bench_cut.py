@@ -40,22 +40,11 @@ DISTANCE_2D = (10.0, 200.0)
 
 
 def catalog(loc, n=20000, seed=1):
-    from piso.catalogs.synthetic import synthetic_catalog, uniform_in_volume
+    from piso.catalogs.synthetic import uniform_in_area, uniform_in_volume
 
     if loc.is_3d:
         return uniform_in_volume(loc, n, seed=seed)
-    import astropy_healpix as ah
-
-    rng = np.random.default_rng(seed)
-    cells = np.flatnonzero(loc.credible_area_cells(0.9))
-    area = loc.pixel_area_sr[cells]
-    pick = rng.choice(cells.size, size=n, p=area / area.sum())
-    order = loc.order[cells[pick]].astype(np.int64)
-    ipix = loc.uniq[cells[pick]].astype(np.int64) - 4 * (np.int64(1) << (2 * order))
-    lon, lat = ah.healpix_to_lonlat(ipix, 2**order, dx=rng.random(n), dy=rng.random(n), order="nested")
-    cat = synthetic_catalog(n, seed=rng, distance_range=DISTANCE_2D)
-    cat.ra_deg, cat.dec_deg = lon.to_value(u.deg) % 360.0, lat.to_value(u.deg)
-    return cat
+    return uniform_in_area(loc, n, distance_range=DISTANCE_2D, seed=seed)
 
 
 def tail_cut(plan, tel, settings, budget):

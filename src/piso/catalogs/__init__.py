@@ -12,10 +12,11 @@ message naming the file and the column or row.
 
 from .glade import GLADE_PLUS_COLUMNS, read_glade_plus
 from .model import M_B_SUN, M_K_SUN, GalaxyCatalog
-from .synthetic import synthetic_catalog, uniform_in_volume
+from .synthetic import synthetic_catalog, uniform_in_area, uniform_in_volume
 from .table import detect_format, luminosity_distance_mpc, parse_column_map, read_catalog
 
 __all__ = [
+    "uniform_in_area",
     "uniform_in_volume",
     "GalaxyCatalog",
     "read_catalog",

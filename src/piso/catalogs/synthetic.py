@@ -8,7 +8,7 @@ import numpy as np
 
 from .model import GalaxyCatalog
 
-__all__ = ["synthetic_catalog", "uniform_in_volume"]
+__all__ = ["synthetic_catalog", "uniform_in_area", "uniform_in_volume"]
 
 #: Log-normal stellar masses when no reference catalog is given:
 #: log10(M*/Msun) ~ Normal(LOG_MASS_MEAN, LOG_MASS_SIGMA).
@@ -176,4 +176,44 @@ def uniform_in_volume(localization, n, *, level=0.9, seed=None, mass_from=None, 
     cat.dec_deg = lat.to_value(u.deg)
     cat.distance_mpc = dist
     cat.source = f"{name}: {int(n)} galaxies uniform in the {level:.0%} volume of {localization.path}"
+    return cat
+
+
+def uniform_in_area(localization, n, *, distance_range, level=0.9, seed=None, name="synthetic"):
+    """``n`` galaxies uniform on the sky inside a (2D) map's credible area.
+
+    Cells are drawn in proportion to their area, positions uniformly within the cell,
+    distances with p(d) ~ d^2 in ``distance_range`` (a 2D map has no distance layers).
+
+    Parameters
+    ----------
+    localization : piso.localization.Localization
+        A sky map (2D or 3D; only its sky probability is used).
+    n : int
+        Number of galaxies.
+    distance_range : (float, float) or Quantity
+        Distances, Mpc unless given with a unit.
+    level : float
+        Credible level of the area.
+    seed, name
+        As for :func:`synthetic_catalog`.
+
+    Returns
+    -------
+    GalaxyCatalog
+    """
+    import astropy_healpix as ah
+
+    rng = np.random.default_rng(seed)
+    cells = np.flatnonzero(localization.credible_area_cells(level))
+    area = localization.pixel_area_sr[cells]
+    pick = rng.choice(cells.size, size=int(n), p=area / area.sum())
+    order = localization.order[cells[pick]].astype(np.int64)
+    ipix = localization.uniq[cells[pick]].astype(np.int64) - 4 * (np.int64(1) << (2 * order))
+    lon, lat = ah.healpix_to_lonlat(ipix, 2**order, dx=rng.random(int(n)), dy=rng.random(int(n)),
+                                    order="nested")
+    cat = synthetic_catalog(int(n), seed=rng, distance_range=distance_range, name=name)
+    cat.ra_deg = lon.to_value(u.deg) % 360.0
+    cat.dec_deg = lat.to_value(u.deg)
+    cat.source = f"{name}: {int(n)} galaxies uniform in the {level:.0%} area of {localization.path}"
     return cat

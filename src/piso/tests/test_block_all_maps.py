@@ -89,21 +89,9 @@ class Case:
 
 def _catalog_2d(loc, n, seed):
     """``n`` galaxies uniform in the 90 % area of a 2D map, p(d) ~ d^2 in DISTANCE_2D."""
-    import astropy_healpix as ah
+    from piso.catalogs.synthetic import uniform_in_area
 
-    from piso.catalogs.synthetic import synthetic_catalog
-
-    rng = np.random.default_rng(seed)
-    cells = np.flatnonzero(loc.credible_area_cells(0.9))
-    area = loc.pixel_area_sr[cells]
-    pick = rng.choice(cells.size, size=n, p=area / area.sum())
-    order = loc.order[cells[pick]].astype(np.int64)
-    ipix = loc.uniq[cells[pick]].astype(np.int64) - 4 * (np.int64(1) << (2 * order))
-    lon, lat = ah.healpix_to_lonlat(ipix, 2**order, dx=rng.random(n), dy=rng.random(n), order="nested")
-    cat = synthetic_catalog(n, seed=rng, distance_range=DISTANCE_2D)
-    cat.ra_deg = lon.to_value(u.deg) % 360.0
-    cat.dec_deg = lat.to_value(u.deg)
-    return cat
+    return uniform_in_area(loc, n, distance_range=DISTANCE_2D, seed=seed)
 
 
 def _auto_start(inputs):
