@@ -182,10 +182,7 @@ class Plan:
             keys += [k for k in p.extra if k not in keys and k not in t.colnames]
         for k in keys:
             t[k] = [to_plain(p.extra.get(k)) for p in self.pointings]
-        for k in t.colnames:
-            if UNITS.get(k) and t[k].dtype.kind == "f":
-                t[k].unit = u.Unit(UNITS[k])
-        return t
+        return _with_units(t)
 
     def scans_table(self):
         """One row per scan in observing order, units on the quantities, ``kind`` always set."""
@@ -205,10 +202,7 @@ class Plan:
                 t[k] = np.array([np.nan if v is None else v for v in vals], dtype=float)
             else:
                 t[k] = [("" if v is None else v) for v in vals]
-        for k in t.colnames:
-            if UNITS.get(k) and t[k].dtype.kind == "f":
-                t[k].unit = u.Unit(UNITS[k])
-        return t
+        return _with_units(t)
 
     # --- files
     def to_table(self):
@@ -382,3 +376,11 @@ def _scan_from_dict(d):
         if k in SCAN_UNITS and SCAN_UNITS[k] != "" and v is None:
             core[k] = float("nan")
     return Scan(**core, extra={k: v for k, v in d.items() if v is not None and v != ""})
+
+
+def _with_units(t):
+    """``t`` with the unit of :data:`UNITS` on each of its float columns named there."""
+    for k in t.colnames:
+        if UNITS.get(k) and t[k].dtype.kind == "f":
+            t[k].unit = u.Unit(UNITS[k])
+    return t

@@ -372,26 +372,34 @@ def test_truncated_gzip_source_is_reported(glade_source, tmp_path):
     one_error(*run_main("catalog", "ingest", src, "--out", tmp_path / "s", "-q")[::2], "truncated or corrupt gzip")
 
 
+def _kill_chains(run, content, ref, tmp_path, *, seed, chains, kills_per_chain):
+    """``run(ref)`` uninterrupted, then chains of ``run(out)`` killed at random moments and a
+    final rerun: each chain ends with ``content`` and the files of the uninterrupted run, no
+    stray file; at least 20 kills in all."""
+    t0 = time.perf_counter()
+    assert forked(lambda: run(ref)) == 0
+    full = time.perf_counter() - t0
+    expected, files = content(ref), tree(ref)
+    rng = random.Random(seed)
+    kills = 0
+    for chain in range(chains):
+        out = tmp_path / f"run{chain}"
+        for _ in range(kills_per_chain):
+            forked(lambda: run(out), kill_after=rng.uniform(0.05, full))
+            kills += 1
+        assert forked(lambda: run(out)) == 0
+        assert content(out) == expected
+        assert tree(out) == files and not strays(out)
+    assert kills >= 20
+
+
 def test_kill_and_resume_ingest(glade_source, tmp_path):
     """>= 20 SIGKILLs at random moments; every chain of kills then a rerun ends with the store an
     uninterrupted ingest makes, and no stray file."""
     ref = tmp_path / "ref"
     _ingest(glade_source, tmp_path / "warm")  # every module imported before the forks
-    t0 = time.perf_counter()
-    assert forked(lambda: _ingest(glade_source, ref)) == 0
-    full = time.perf_counter() - t0
-    expected, files = _store_content(ref), tree(ref)
-    rng = random.Random(16)
-    kills = 0
-    for chain in range(5):
-        out = tmp_path / f"run{chain}"
-        for _ in range(4):
-            forked(lambda: _ingest(glade_source, out), kill_after=rng.uniform(0.05, full))
-            kills += 1
-        assert forked(lambda: _ingest(glade_source, out)) == 0
-        assert _store_content(out) == expected
-        assert tree(out) == files and not strays(out)
-    assert kills >= 20
+    _kill_chains(lambda out: _ingest(glade_source, out), _store_content, ref, tmp_path,
+                 seed=16, chains=5, kills_per_chain=4)
 
 
 # ------------------------------------------------------------------ plan outputs
@@ -552,21 +560,8 @@ def test_kill_and_resume_campaign(sim_folder, tmp_path):
     ref = tmp_path / "ref"
     run_event(find_events([sim_folder])[0][0], _settings())  # imports all a child needs
 
-    t0 = time.perf_counter()
-    assert forked(lambda: _campaign(sim_folder, ref)) == 0
-    full = time.perf_counter() - t0
-    expected, files = _rows(ref), tree(ref)
-    rng = random.Random(61)
-    kills = 0
-    for chain in range(4):
-        out = tmp_path / f"run{chain}"
-        for _ in range(5):
-            forked(lambda: _campaign(sim_folder, out), kill_after=rng.uniform(0.05, full))
-            kills += 1
-        assert forked(lambda: _campaign(sim_folder, out)) == 0
-        assert _rows(out) == expected
-        assert tree(out) == files and not strays(out)
-    assert kills >= 20
+    _kill_chains(lambda out: _campaign(sim_folder, out), _rows, ref, tmp_path,
+                 seed=61, chains=4, kills_per_chain=5)
 
 
 # ------------------------------------------------------------------ the simulation's products

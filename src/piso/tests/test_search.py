@@ -31,18 +31,24 @@ def _targets(plan):
     return [p for p in plan.pointings if p.extra.get("kind", "target") == "target"]
 
 
-@pytest.fixture(scope="module")
-def campaign(skymaps):
+def _map_catalog(skymaps, n, seed):
+    """The test map's path and ``n`` galaxies uniform in its 90 % volume (skip without it)."""
     from piso.catalogs import uniform_in_volume
     from piso.localization import Localization
-    from piso.pipeline import PlanRequest
-    from piso.schedule import ScheduleSettings
-    from piso.calibrators.select import CalibratorSettings
 
     path = skymaps / MAP
     if not path.is_file():
         pytest.skip(f"{path} not found")
-    cat = uniform_in_volume(Localization.read(path), 800, seed=7)
+    return path, uniform_in_volume(Localization.read(path), n, seed=seed)
+
+
+@pytest.fixture(scope="module")
+def campaign(skymaps):
+    from piso.pipeline import PlanRequest
+    from piso.schedule import ScheduleSettings
+    from piso.calibrators.select import CalibratorSettings
+
+    path, cat = _map_catalog(skymaps, 800, seed=7)
     base = PlanRequest(str(path), cat, time_budget=1.5 * u.h)
     specs = [parse_telescope(t) for t in ("vla", "meerkat:L", "atca:16cm:2h")]
     inputs = prepare_network(network_requests(base, specs))
@@ -168,16 +174,11 @@ def test_sharing_beats_independent_union(campaign):
 
 def test_all_orders_keep_the_best(skymaps):
     """order='all' is at least every fixed order, and improvement passes never lose probability."""
-    from piso.catalogs import uniform_in_volume
-    from piso.localization import Localization
     from piso.pipeline import PlanRequest
     from piso.schedule import ScheduleSettings
     from piso.search.network import plan_network
 
-    path = skymaps / MAP
-    if not path.is_file():
-        pytest.skip(f"{path} not found")
-    cat = uniform_in_volume(Localization.read(path), 250, seed=11)
+    path, cat = _map_catalog(skymaps, 250, seed=11)
     specs = [parse_telescope(t) for t in ("vla", "meerkat", "atca")]
     inputs = prepare_network(network_requests(PlanRequest(str(path), cat, time_budget=40 * u.min), specs))
     start = merger_time(inputs[0].localization) + 1 * u.day
@@ -203,15 +204,10 @@ def test_all_orders_keep_the_best(skymaps):
 
 
 def test_deeper_epochs_scale_exposures(skymaps):
-    from piso.catalogs import uniform_in_volume
-    from piso.localization import Localization
     from piso.pipeline import PlanRequest
     from piso.schedule import ScheduleSettings
 
-    path = skymaps / MAP
-    if not path.is_file():
-        pytest.skip(f"{path} not found")
-    cat = uniform_in_volume(Localization.read(path), 300, seed=3)
+    path, cat = _map_catalog(skymaps, 300, seed=3)
     inputs = prepare_network(network_requests(PlanRequest(str(path), cat, time_budget=1 * u.h),
                                               [parse_telescope("meerkat:L")]))
     merger = merger_time(inputs[0].localization)
@@ -251,15 +247,10 @@ def test_parse_errors():
 
 
 def test_network_requests_share_one_luminosity_limit(skymaps):
-    from piso.catalogs import uniform_in_volume
-    from piso.localization import Localization
     from piso.pipeline import PlanRequest
     from piso.telescopes import get_telescope
 
-    path = skymaps / MAP
-    if not path.is_file():
-        pytest.skip(f"{path} not found")
-    cat = uniform_in_volume(Localization.read(path), 50, seed=1)
+    path, cat = _map_catalog(skymaps, 50, seed=1)
     specs = [parse_telescope(t) for t in ("vla", "meerkat", "atca")]
     reqs = network_requests(PlanRequest(str(path), cat), specs)
     assert [r.band for r in reqs] == ["S", "L", "16cm"]
@@ -383,15 +374,11 @@ def test_gwtm_band():
 
 def test_cli_search(skymaps, tmp_path, capsys):
     """Two telescopes, two epochs: one plan and one set of exports per telescope and epoch."""
-    from piso.catalogs import uniform_in_volume
     from piso.cli import main
-    from piso.localization import Localization
 
-    path = skymaps / MAP
-    if not path.is_file():
-        pytest.skip(f"{path} not found")
+    path, galaxies = _map_catalog(skymaps, 300, seed=5)
     cat = tmp_path / "cat.ecsv"
-    uniform_in_volume(Localization.read(path), 300, seed=5).to_table().write(cat)
+    galaxies.to_table().write(cat)
     args = ["plan", str(path), "--catalog", str(cat), "--telescope", "meerkat:L", "--telescope", "atca",
             "--time", "1h", "--epochs", "3d", "20d", "--no-calibrators", "-q", "-o", str(tmp_path / "plan.json"),
             "--export", "atca-sched", str(tmp_path / "s.sch"), "--export", "csv", str(tmp_path / "s.csv"),
