@@ -81,6 +81,10 @@ class Problem:
     window_s: np.ndarray | None = None
     """Longest time each galaxy is observable in the block (None: no limit). A beam is never
     longer than the window of a galaxy it claims (it could not be completed before it sets)."""
+    windows: "BlockWindows | None" = None
+    """When each galaxy is up in the block (:class:`~piso.deadlines.BlockWindows`; None: no
+    limit). With it the selection keeps its beams observable before they set
+    (:class:`~piso.deadlines.DeadlineBook`)."""
 
     @classmethod
     def from_arrays(cls, ra_deg, dec_deg, prob, distance_mpc, index=None):
@@ -129,15 +133,22 @@ def _tau(problem, search):
     return search.exposure.on_axis_time_s(problem.distance_mpc)
 
 
-def _fit_window(search, problem, centre, nb, vec, prob, tau, alive, cap, tries=4):
-    """``search.members`` with the cap lowered until the beam fits the windows of its galaxies."""
+def _fit_window(search, problem, centre, nb, vec, prob, tau, alive, cap, tries=4, book=None):
+    """``search.members`` with the cap lowered until the beam fits the windows of its galaxies
+    and, with a ``book`` (:class:`~piso.deadlines.DeadlineBook`), the slack the beams already
+    booked leave in its window. None: it does not fit."""
     placed = search.members(centre, nb, vec, prob, tau, alive, cap)
-    if problem.window_s is None:
+    if problem.window_s is None and problem.windows is None:
         return placed
     for _ in range(tries):
         if placed.members.size == 0:
             return placed
-        win = float(np.min(problem.window_s[placed.members]))
+        win = np.inf if problem.window_s is None else float(np.min(problem.window_s[placed.members]))
+        if problem.windows is not None:
+            release, deadline = problem.windows.of(placed.members)
+            win = min(win, deadline - release)
+            if book is not None:
+                win = min(win, book.slack_s(release, deadline))
         if placed.exposure_s <= win + 1e-9:
             return placed
         if win < search.tmin:
@@ -145,6 +156,22 @@ def _fit_window(search, problem, centre, nb, vec, prob, tau, alive, cap, tries=4
         cap = min(cap, win)
         placed = search.members(centre, nb, vec, prob, tau, alive, cap)
     return None
+
+
+def _book(problem):
+    """An empty deadline book for the problem's block (None without windows)."""
+    return None if problem.windows is None else problem.windows.book()
+
+
+def _booked(book, problem, placed, alive, need):
+    """Book an accepted beam and return the galaxies it claims plus those of ``alive`` that
+    no beam can reach any more in their window (slack below ``need``, their least time)."""
+    if book is None:
+        return placed.members
+    book.add(*problem.windows.of(placed.members), placed.exposure_s)
+    rows = np.flatnonzero(alive)
+    rows = rows[~np.isin(rows, placed.members)]
+    return np.concatenate([placed.members, problem.windows.unreachable(book, rows, need[rows])])
 
 
 def plan_piso(problem, search: BeamSearch, budget_s, *, fast=True):
@@ -179,6 +206,7 @@ def plan_piso(problem, search: BeamSearch, budget_s, *, fast=True):
     vec, prob = problem.vec, problem.prob
     tau = _tau(problem, search)
     alive = prob > 0
+    book, need = _book(problem), np.maximum(tau, search.tmin)
     key = (search.cut_arcmin, search.neighbourhood_arcmin)
     cached = problem.__dict__.get("_neighbourhoods") if fast else None
     if cached is not None and cached[0] == key:
@@ -292,7 +320,7 @@ def plan_piso(problem, search: BeamSearch, budget_s, *, fast=True):
             search_full(todo)
             continue
         heapq.heappop(heap)
-        placed = _fit_window(search, problem, centre[k].copy(), neighbours(k), vec, prob, tau, alive, cap())
+        placed = _fit_window(search, problem, centre[k].copy(), neighbours(k), vec, prob, tau, alive, cap(), book=book)
         if placed is None or placed.members.size == 0:  # nothing left to claim here (or in its window)
             version[k] += 1
             continue
@@ -301,16 +329,17 @@ def plan_piso(problem, search: BeamSearch, budget_s, *, fast=True):
             continue
         placed.seed = int(problem.index[seeds[k]])
         chosen.append(placed)
-        alive[placed.members] = False
+        gone = _booked(book, problem, placed, alive, need)  # its galaxies, and any its booking made unreachable
+        alive[gone] = False
         remaining -= placed.exposure_s
         # Candidates that shared galaxies with the chosen beam (and the chosen seed itself)
         # are estimated again: removals mostly lower a score, and the estimate keeps the old
         # one unless the re-score at the old centre is higher (a slow galaxy went). Those
         # that no longer fit in the time left take the re-score with the time left as cap.
         touched = np.unique(np.concatenate(
-            [gal_seeds[gal_ptr[g]:gal_ptr[g + 1]] for g in placed.members] + [[k]]))
+            [gal_seeds[gal_ptr[g]:gal_ptr[g + 1]] for g in gone] + [[k]]))
         if fast:
-            estimate_touched(touched[(tier[touched] > 0) | (touched == k)], placed.members)
+            estimate_touched(touched[(tier[touched] > 0) | (touched == k)], gone)
         else:
             estimate(touched[(tier[touched] > 0) | (touched == k)], keep_old=True)
         too_long = np.flatnonzero((tier > 0) & (T_of > remaining))
@@ -482,6 +511,7 @@ def _plan_grid(problem, search, budget_s):
     vec, prob = problem.vec, problem.prob
     tau = _tau(problem, search)
     alive = prob > 0
+    book, need = _book(problem), np.maximum(tau, search.tmin)
     remaining = float(budget_s)
     cap = lambda: min(search.cap, remaining)  # noqa: E731
     key = (search.cut_arcmin, search.objective, search.claim, id(search.beam), search.tmin)
@@ -554,7 +584,7 @@ def _plan_grid(problem, search, budget_s):
         version[c] += 1
         at = moved[c]
         nb = np.asarray(tree.query_ball_point(at, chord_of_arcmin(search.cut_arcmin * (1 + 1e-9))), dtype=np.intp)
-        placed = _fit_window(search, problem, at, nb, vec, prob, tau, alive, cap())
+        placed = _fit_window(search, problem, at, nb, vec, prob, tau, alive, cap(), book=book)
         if placed is None or placed.members.size == 0 or placed.exposure_s > remaining + 1e-9:
             continue  # this centre cannot be observed in its galaxies' windows: dropped
         if placed.score < score_of[c] * (1 - 1e-9) and placed.exposure_s == T_of[c]:
@@ -565,6 +595,7 @@ def _plan_grid(problem, search, budget_s):
         m = placed.members
         placed.seed = int(problem.index[m[np.argmax(prob[m] * placed.response)]])
         chosen.append(placed)
+        m = _booked(book, problem, placed, alive, need)
         alive[m] = False
         remaining -= placed.exposure_s
         touched = table.centres_of(vec[m])
@@ -595,6 +626,7 @@ def plan_ranked(problem, search: BeamSearch, budget_s, *, exposure="slowest"):
     tree = cKDTree(vec)
     radius = chord_of_arcmin(search.cut_arcmin)
     remaining = float(budget_s)
+    book, need = _book(problem), np.maximum(tau, search.tmin)
     chosen = []
     for g in np.argsort(-prob, kind="stable"):
         if remaining < search.tmin:
@@ -608,11 +640,11 @@ def plan_ranked(problem, search: BeamSearch, budget_s, *, exposure="slowest"):
         if exposure == "central":
             cap = own
         nb = np.asarray(tree.query_ball_point(vec[g], radius), dtype=np.intp)
-        placed = _fit_window(search, problem, vec[g], nb, vec, prob, tau, alive, cap)
+        placed = _fit_window(search, problem, vec[g], nb, vec, prob, tau, alive, cap, book=book)
         if placed is None or g not in placed.members:
             continue
         placed.seed = int(problem.index[g])
         chosen.append(placed)
-        alive[placed.members] = False
+        alive[_booked(book, problem, placed, alive, need)] = False
         remaining -= placed.exposure_s
     return chosen
