@@ -18,6 +18,7 @@ from .errors import PisoError
 from .exposure import ExposureModel
 from .placement import BeamSearch
 from .plan import Plan, Pointing
+from .deadlines import block_windows
 from .planner import METHODS, Problem, plan_piso, plan_ranked
 
 __all__ = ["PlanRequest", "Inputs", "prepare", "run", "observe", "resolve_start", "observable_probability",
@@ -515,7 +516,8 @@ def observe(inputs: Inputs, method, settings, *, iterations=4, spare_time="deepe
     window, need = observable_probability(inputs, [0.0], settings.start, per_galaxy=True)
     ok &= window >= need
     sub = Problem(index=pr.index[ok], vec=pr.vec[ok], prob=pr.prob[ok], distance_mpc=pr.distance_mpc[ok],
-                  window_s=window[ok])
+                  window_s=window[ok], windows=block_windows(inputs.telescope, settings, _galaxy_sky(inputs, settings.start),
+                                                             block)[ok])  # helper R: setting deadlines
     unobservable = {"n_galaxies": int(np.count_nonzero(~ok)), "probability": float(pr.prob[~ok].sum())}
     best, budget, rounds = None, block, []
     cut_at = block  # the smallest selection budget whose schedule had to cut pointings
