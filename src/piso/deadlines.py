@@ -72,15 +72,18 @@ class BlockWindows:
     """Length of the block."""
     overhead_s: float = 0.0
     """Allowance per pointing for what the block spends besides exposure (slew, set-up)."""
+    overhead_share: float = 0.0
+    """Allowance per second of exposure (phase-calibrator visits: their scan and slews per cycle)."""
 
     @classmethod
-    def from_sky(cls, rise_s, length_s, block_s, overhead_s=0.0):
+    def from_sky(cls, rise_s, length_s, block_s, overhead_s=0.0, overhead_share=0.0):
         """Windows from the next rise and the time up per day (:func:`galaxy_windows`)."""
         start, stop = galaxy_windows(rise_s, length_s, block_s)
-        return cls(rise_s=start, set_s=stop, block_s=float(block_s), overhead_s=float(overhead_s))
+        return cls(rise_s=start, set_s=stop, block_s=float(block_s), overhead_s=float(overhead_s),
+                   overhead_share=float(overhead_share))
 
     def __getitem__(self, rows):
-        return BlockWindows(self.rise_s[rows], self.set_s[rows], self.block_s, self.overhead_s)
+        return BlockWindows(self.rise_s[rows], self.set_s[rows], self.block_s, self.overhead_s, self.overhead_share)
 
     def __len__(self):
         return self.rise_s.size
@@ -94,7 +97,8 @@ class BlockWindows:
 
     def book(self, step_s=STEP_S):
         """An empty :class:`DeadlineBook` for this block."""
-        return DeadlineBook(self.block_s, step_s=step_s, overhead_s=self.overhead_s)
+        return DeadlineBook(self.block_s, step_s=step_s, overhead_s=self.overhead_s,
+                            overhead_share=self.overhead_share)
 
     def unreachable(self, book, rows, need_s):
         """Those of ``rows`` (galaxy indices) that no beam can reach any more: the slack the
@@ -112,7 +116,7 @@ class DeadlineBook:
 
     Keeps ``slack[a, b] = (g[b] - g[a]) - (time booked by beams released at or after
     g[a] and due by g[b])`` on the grid ``g`` of :data:`STEP_S` (each beam's time is its
-    exposure plus :attr:`overhead_s`). The booked beams can be observed one after the other
+    exposure times ``1 + overhead_share``, plus ``overhead_s``). The booked beams can be observed one after the other
     (allowing interruptions) exactly when every entry is >= 0.
 
     Parameters
@@ -123,12 +127,15 @@ class DeadlineBook:
         Grid step (s).
     overhead_s : float
         Allowance added to each beam's exposure.
+    overhead_share : float
+        Allowance per second of exposure.
     """
 
-    def __init__(self, horizon_s, step_s=STEP_S, overhead_s=0.0):
+    def __init__(self, horizon_s, step_s=STEP_S, overhead_s=0.0, overhead_share=0.0):
         self.horizon_s = float(horizon_s)
         self.step_s = float(step_s)
         self.overhead_s = float(overhead_s)
+        self.overhead_share = float(overhead_share)
         m = max(1, int(np.ceil(self.horizon_s / self.step_s - 1e-9)))
         self.grid = np.minimum(np.arange(m + 1) * self.step_s, self.horizon_s)
         self.slack = self.grid[None, :] - self.grid[:, None]  # a >= b: <= 0, never a beam's window
@@ -146,7 +153,15 @@ class DeadlineBook:
         a, b = self._slots(release_s, deadline_s)
         if a >= b:
             return -np.inf
-        return float(self.slack[:a + 1, b:].min()) - self.overhead_s
+        return self._exposure(float(self.slack[:a + 1, b:].min()))
+
+    def _exposure(self, slack):
+        """The exposure whose booked time is ``slack``."""
+        return (slack - self.overhead_s) / (1.0 + self.overhead_share)
+
+    def booked_s(self, exposure_s):
+        """Time a beam of ``exposure_s`` takes in the book (exposure and allowances)."""
+        return float(exposure_s) * (1.0 + self.overhead_share) + self.overhead_s
 
     def fits(self, release_s, deadline_s, exposure_s):
         """Whether a beam of ``exposure_s`` in this window can be booked."""
@@ -155,7 +170,7 @@ class DeadlineBook:
     def add(self, release_s, deadline_s, exposure_s):
         """Book a beam (the caller checked :meth:`fits`)."""
         a, b = self._slots(release_s, deadline_s)
-        self.slack[:a + 1, b:] -= float(exposure_s) + self.overhead_s
+        self.slack[:a + 1, b:] -= self.booked_s(exposure_s)
         self.n += 1
 
     def slack_many_s(self, release_s, deadline_s):
@@ -167,7 +182,7 @@ class DeadlineBook:
         b = np.where(d >= self.horizon_s, m, np.clip(np.floor(d / self.step_s + 1e-9), 0, m)).astype(np.intp)
         # least slack over rows <= a and columns >= b, for every (a, b)
         low = np.minimum.accumulate(np.minimum.accumulate(self.slack, axis=0)[:, ::-1], axis=1)[:, ::-1]
-        return np.where(a < b, low[a, b] - self.overhead_s, -np.inf)
+        return np.where(a < b, self._exposure(low[a, b]), -np.inf)
 
 
 OVERHEAD_MOVE_DEG = 0.5
@@ -179,18 +194,31 @@ pointing measured on MS190227n; the allowance is 7.7 s)."""
 def block_windows(telescope, settings, sky, block_s):
     """:class:`BlockWindows` of the region's galaxies for a block.
 
+    The allowances: per pointing, the slew of :data:`OVERHEAD_MOVE_DEG` on each axis (when
+    slews count in the block); with calibrators, per second of exposure, one phase-calibrator
+    scan and the slews to it and back (half its largest separation on each axis) per cycle.
+
     Parameters
     ----------
     telescope : `~piso.telescopes.Telescope`
     settings : `~piso.schedule.ScheduleSettings`
-        Whether slews count in the block (``slew_in_budget``): the overhead allowance.
+        Whether slews count in the block (``slew_in_budget``) and the calibrators.
     sky : tuple
         :func:`piso.pipeline._galaxy_sky` at the block start (next rise, time up per day, ...).
     block_s : float
         Block length (s).
     """
     rise, length = sky[0], sky[1]
-    overhead = 0.0
-    if getattr(settings, "slew_in_budget", True):
-        overhead = float(telescope.slew_model().move_time(OVERHEAD_MOVE_DEG, OVERHEAD_MOVE_DEG))
-    return BlockWindows.from_sky(rise, length, block_s, overhead_s=overhead)
+    model = telescope.slew_model()
+    slews = bool(getattr(settings, "slew_in_budget", True))
+    overhead = float(model.move_time(OVERHEAD_MOVE_DEG, OVERHEAD_MOVE_DEG)) if slews else 0.0
+    share = 0.0
+    cal = getattr(settings, "calibrators", None)
+    if cal is not None:
+        from .calibrators.select import resolve_settings
+
+        cal = resolve_settings(cal, telescope, cal.band)
+        half = 0.5 * float(cal.max_separation_deg)
+        visit = float(cal.phase_scan_s) + (2 * float(model.move_time(half, half)) if slews else 0.0)
+        share = visit / float(cal.cycle_s)
+    return BlockWindows.from_sky(rise, length, block_s, overhead_s=overhead, overhead_share=share)

@@ -53,28 +53,29 @@ jobs_st = st.lists(st.tuples(st.floats(0, 7200), st.floats(0, 7200), st.floats(1
 
 @settings(max_examples=60, deadline=None)
 @given(jobs=jobs_st, step=st.sampled_from([60.0, 300.0, 900.0]), overhead=st.sampled_from([0.0, 10.0]),
-       horizon=st.floats(1800, 7200))
-def test_book_accepts_exactly_the_feasible_sets(jobs, step, overhead, horizon):
+       share=st.sampled_from([0.0, 0.08]), horizon=st.floats(1800, 7200))
+def test_book_accepts_exactly_the_feasible_sets(jobs, step, overhead, share, horizon):
     """A job is booked iff the booked set plus it is feasible on the book's (rounded) windows;
     what is booked is then feasible on the true windows too."""
-    book = DeadlineBook(horizon, step_s=step, overhead_s=overhead)
+    book = DeadlineBook(horizon, step_s=step, overhead_s=overhead, overhead_share=share)
     booked, booked_true = [], []
+    length = lambda p: p * (1 + share) + overhead  # noqa: E731
     for a, b, p in jobs:
         r, d = min(a, b), max(a, b)
         rr, dd = rounded(r, d, step, horizon)
-        trial = booked + [(rr, dd, p + overhead)]
+        trial = booked + [(rr, dd, length(p))]
         ok = rr < dd and edf_feasible(trial)
         assert book.fits(r, d, p) == ok, (trial, book.slack_s(r, d))
         if ok:
             # the slack is the longest job that still fits (up to float rounding)
             s = book.slack_s(r, d)
-            assert edf_feasible(booked + [(rr, dd, s + overhead - 1e-6)])
-            assert not edf_feasible(booked + [(rr, dd, s + overhead + 1e-3)])
+            assert edf_feasible(booked + [(rr, dd, length(s) - 1e-6)])
+            assert not edf_feasible(booked + [(rr, dd, length(s) + 1e-3)])
             before = book.slack.copy()
             book.add(r, d, p)
             assert np.all(book.slack <= before)
-            booked.append((rr, dd, p + overhead))
-            booked_true.append((r, min(d, horizon), p + overhead))
+            booked.append((rr, dd, length(p)))
+            booked_true.append((r, min(d, horizon), length(p)))
     assert edf_feasible(booked_true)
     r = np.array([min(a, b) for a, b, _ in jobs])
     d = np.array([max(a, b) for a, b, _ in jobs])
