@@ -1,8 +1,8 @@
 """What a block can observe before its galaxies set: windows and a deadline book for the selection.
 
 Each galaxy of a block has one visible window in it (:class:`BlockWindows`: from its rise,
-or the block start if it is up then, to its set, or the block end; the longest such
-stretch). A beam can start no earlier than the latest rise of its galaxies (its *release*)
+or the block start if it is up then, to its set, or the block end; the first such stretch,
+as the schedule times it). A beam can start no earlier than the latest rise of its galaxies (its *release*)
 and must end before the earliest set (its *deadline*).
 
 The selection keeps the beams it has accepted observable together with a
@@ -21,15 +21,23 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["STEP_S", "BlockWindows", "DeadlineBook", "block_windows", "galaxy_windows"]
+__all__ = ["MARGIN", "STEP_S", "BlockWindows", "DeadlineBook", "block_windows", "galaxy_windows"]
 
 STEP_S = 300.0
 """Grid of the deadline book (s): a 12 h block has 145 release/deadline times, so a slack
 query or a booking is one pass over a 145 x 145 array."""
 
 
+MARGIN = 0.0
+"""Share of every interval of the block the book leaves free for the order's detours."""
+
+
 def galaxy_windows(rise_s, length_s, block_s):
-    """The longest stretch each galaxy is up in a block, as ``(start, stop)`` from the block start.
+    """The first window each galaxy is up in a block, as ``(start, stop)`` from the block start.
+
+    As the schedule times a pointing (:func:`piso.schedule.schedule_plan`): from the block
+    start if it is up then, else from its next rise, to its next set; clipped to the block.
+    (A galaxy that sets early and rises again later in the block has the first window only.)
 
     Parameters
     ----------
@@ -43,19 +51,17 @@ def galaxy_windows(rise_s, length_s, block_s):
     Returns
     -------
     start, stop : numpy.ndarray
-        ``stop - start`` is the longest stretch up (``stop <= start`` where none).
+        ``stop <= start`` where the galaxy is not up in the block.
     """
     from .visibility import SIDEREAL_DAY
 
     rise = np.asarray(rise_s, float)
     length = np.asarray(length_s, float)
-    start, stop = np.zeros(rise.shape), np.zeros(rise.shape)
-    best = np.full(rise.shape, -np.inf)
-    for k in (-1, 0, 1):  # the window in progress at the start, the next one, the one after
-        r = rise + k * SIDEREAL_DAY
-        a, b = np.maximum(0.0, r), np.minimum(block_s, r + length)
-        better = b - a > best
-        start, stop, best = np.where(better, a, start), np.where(better, b, stop), np.maximum(best, b - a)
+    with np.errstate(invalid="ignore"):
+        now_until = rise - SIDEREAL_DAY + length  # the set of the window in progress at the start
+        up = now_until > 0
+        start = np.where(up, 0.0, rise)
+        stop = np.minimum(float(block_s), np.where(up, now_until, rise + length))
     always = np.isinf(length)
     return np.where(always, 0.0, start), np.where(always, float(block_s), stop)
 
@@ -138,7 +144,9 @@ class DeadlineBook:
         self.overhead_share = float(overhead_share)
         m = max(1, int(np.ceil(self.horizon_s / self.step_s - 1e-9)))
         self.grid = np.minimum(np.arange(m + 1) * self.step_s, self.horizon_s)
-        self.slack = self.grid[None, :] - self.grid[:, None]  # a >= b: <= 0, never a beam's window
+        # a >= b: <= 0, never a beam's window; the margin only before a deadline inside the block
+        span = self.grid[None, :] - self.grid[:, None]
+        self.slack = np.where(self.grid[None, :] < self.horizon_s, span * (1.0 - MARGIN), span)
         self.n = 0
 
     def _slots(self, release_s, deadline_s):

@@ -85,7 +85,7 @@ def test_book_accepts_exactly_the_feasible_sets(jobs, step, overhead, share, hor
 
 
 def test_windows_match_astropy_altaz():
-    """Each window is the longest stretch above the elevation limit in the block (astropy AltAz,
+    """Each window is the first stretch above the elevation limit in the block (astropy AltAz,
     2-min grid), from the next rise and time up per day of :func:`piso.visibility.rise_set`."""
     from piso.telescopes import get_telescope
     from piso.visibility import rise_set
@@ -95,7 +95,7 @@ def test_windows_match_astropy_altaz():
     rng = np.random.default_rng(3)
     ra, dec = rng.uniform(0, 360, 40), rng.uniform(-40, 89, 40)
     vis = rise_set(tel, ra, dec, start)
-    rise = np.ma.filled((vis.rise - start).to_value(u.s), 0.0)
+    rise = np.ma.filled((vis.rise - start).to_value(u.s), np.inf)
     length = np.where(vis.always_up, np.inf, vis.time_up.to_value(u.s))
     w0, w1 = galaxy_windows(rise, length, block)
     step = 120.0
@@ -103,16 +103,18 @@ def test_windows_match_astropy_altaz():
     alt = SkyCoord(ra[:, None] * u.deg, dec[:, None] * u.deg).transform_to(
         AltAz(obstime=start + t[None, :] * u.s, location=tel.location)).alt.deg
     up = alt >= tel.elevation_limit.to_value(u.deg)
+    kinds = set()
     for k in range(ra.size):
-        inside = (t > w0[k] + 60) & (t < w1[k] - 60)
-        assert up[k, inside].all(), k
-        # no longer stretch up elsewhere
-        runs, cur = [], 0
-        for x in up[k]:
-            cur = cur + 1 if x else 0
-            runs.append(cur)
-        longest = (max(runs) - 1) * step if max(runs) else 0.0
-        assert max(w1[k] - w0[k], 0.0) >= longest - 2 * step, (k, w0[k], w1[k], longest)
+        if w1[k] <= w0[k]:
+            assert not up[k, t > 60].any(), k  # not up in the block (after its first minute)
+            kinds.add("never")
+            continue
+        assert up[k, (t > w0[k] + 60) & (t < w1[k] - 60)].all(), k
+        assert not up[k, t < w0[k] - 60].any(), k  # not up before it (the first window)
+        after = (t > w1[k] + 60) & (t < w1[k] + 1800)
+        assert not up[k, after].any(), k  # it sets at the end (or the block ends)
+        kinds.add(("up" if w0[k] == 0 else "rises") + ("" if w1[k] == block else ", sets"))
+    assert {"rises, sets", "up, sets", "up"} <= kinds, kinds
 
 
 def _setting_problem(n=600, seed=1, early_s=3600.0, block_s=5 * 3600):
