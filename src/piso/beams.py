@@ -279,6 +279,38 @@ class PrimaryBeam(abc.ABC):
             the first null or the end of the model's valid range.
         """
 
+    _THETA2_TABLE = 1 << 14
+    """Intervals of the table :meth:`response_theta2` interpolates (uniform in offset², up to the cut)."""
+
+    def response_theta2(self, theta2_arcmin2):
+        """:meth:`response_arcmin` at offsets given by their squares (arcmin²), for the search's hot loops.
+
+        Inside the cut radius the response is linearly interpolated in offset² on a fine table
+        (:data:`_THETA2_TABLE` intervals; within ~2e-9 of the model for the smooth models here, see
+        ``test_beams``), which avoids a square root and the model's transcendental functions per
+        galaxy; beyond the cut it is the model itself. Models with a closed form in offset² or a
+        table of their own override this with the exact value.
+        """
+        theta2 = np.asarray(theta2_arcmin2, dtype=float)
+        table = self.__dict__.get("_theta2_table")
+        if table is None:
+            n = self._THETA2_TABLE
+            top = self.cut_radius_arcmin**2 * (1 + 1e-9)
+            values = self.response_arcmin(np.sqrt(np.linspace(0.0, top, n + 1)))
+            table = (n / top, values[:-1], np.diff(values), n)
+            object.__setattr__(self, "_theta2_table", table)
+        scale, values, slope, n = table
+        x = theta2 * scale
+        with np.errstate(invalid="ignore"):
+            i = np.minimum(x, n - 1).astype(np.intp)
+        np.maximum(i, 0, out=i)
+        x -= i
+        out = values[i] + x * slope[i]
+        far = ~(theta2 * scale <= n)  # beyond the table (or NaN): the model itself
+        if far.any():
+            out[far] = self.response_arcmin(np.sqrt(np.abs(theta2[far])))
+        return out
+
     def response(self, offset):
         """Power response at angular ``offset`` (a `~astropy.units.Quantity`).
 
@@ -411,6 +443,14 @@ class PolynomialBeam(PrimaryBeam):
             pb = 1.0 + y * (a + y * (b + y * (c + y * d)))
         return np.where(y <= self._support_y, np.clip(pb, 0.0, 1.0), 0.0)
 
+    def response_theta2(self, theta2_arcmin2):
+        # exact: the polynomial is in offset² already
+        a, b, c, d = self._ycoeffs
+        with np.errstate(all="ignore"):
+            y = np.abs(np.asarray(theta2_arcmin2, dtype=float)) * (self._nu_ghz * self._nu_ghz)
+            pb = 1.0 + y * (a + y * (b + y * (c + y * d)))
+        return np.where(y <= self._support_y, np.clip(pb, 0.0, 1.0), 0.0)
+
     @classmethod
     def vla(cls, frequency, cutoff=0.1):
         """VLA beam from the Perley (2016) entry nearest ``frequency``.
@@ -530,6 +570,14 @@ class InversePolynomialBeam(PrimaryBeam):
             y = x * x
             q = c0 + y * (c1 + y * (c2 + y * (c3 + y * c4)))
             pb = 1.0 / q
+        return np.where(y <= self._support_y, np.clip(pb, 0.0, 1.0), 0.0)
+
+    def response_theta2(self, theta2_arcmin2):
+        # exact: the polynomial is in offset² already
+        c0, c1, c2, c3, c4 = self._qcoeffs
+        with np.errstate(all="ignore"):
+            y = np.abs(np.asarray(theta2_arcmin2, dtype=float)) * (self._nu_ghz * self._nu_ghz)
+            pb = 1.0 / (c0 + y * (c1 + y * (c2 + y * (c3 + y * c4))))
         return np.where(y <= self._support_y, np.clip(pb, 0.0, 1.0), 0.0)
 
     @classmethod
@@ -716,6 +764,12 @@ class GaussianBeam(PrimaryBeam):
             out = np.exp(self._scale * r * r)
         return np.where(np.isfinite(r), out, 0.0)
 
+    def response_theta2(self, theta2_arcmin2):
+        r2 = np.abs(np.asarray(theta2_arcmin2, dtype=float))
+        with np.errstate(all="ignore"):
+            out = np.exp(self._scale * r2)
+        return np.where(np.isfinite(r2), out, 0.0)
+
     def radius_at(self, level):
         level = _as_level(level, "level")
         half_width = 0.5 * self.fwhm.to_value(u.arcmin)
@@ -792,6 +846,10 @@ class TabulatedBeam(PrimaryBeam):
         r = np.abs(np.asarray(offset_arcmin, dtype=float))
         out = np.interp(r, self.offsets, self.responses, right=0.0)
         return np.where(np.isfinite(r), out, 0.0)
+
+    def response_theta2(self, theta2_arcmin2):
+        # exact: the table is linear in offset, not offset²
+        return self.response_arcmin(np.sqrt(np.abs(np.asarray(theta2_arcmin2, dtype=float))))
 
     def radius_at(self, level):
         level = _as_level(level, "level")

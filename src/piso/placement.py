@@ -189,7 +189,7 @@ class BeamSearch:
         fi = np.flatnonzero(inside)
         row, ni = fi // N, fi % N  # row = b * M + m, non-decreasing
         bi = row // M
-        resp = self.beam.response_arcmin(np.sqrt(theta2.ravel()[fi]))
+        resp = self.beam.response_theta2(theta2.ravel()[fi])
         with np.errstate(divide="ignore", invalid="ignore"):
             tt = whole_seconds(tau_nb[bi, ni] / (resp * resp))
         good = (resp > 0) & (tt <= caps[bi])
@@ -261,24 +261,31 @@ class BeamSearch:
         pos = np.repeat(indptr[rows] - np.cumsum(counts) + counts, counts) + np.arange(counts.sum())
         owner = np.repeat(np.arange(rows.size), counts)
         gal = indices[pos]
-        gap = np.clip(sep[pos] - self.shift_arcmin, 0, None)
-        b = np.where(gap <= self.cut_arcmin, self.beam.response_arcmin(np.minimum(gap, self.cut_arcmin)), 0.0)
+        return self._bound_pairs(rows.size, owner, gal, sep[pos] - self.shift_arcmin, prob, tau, alive, cap)
+
+    def _bound_pairs(self, n_owners, owner, gal, gap, prob, tau, alive, cap):
+        """Bounds of :meth:`upper_bounds` from flat (owner, galaxy, least offset) pairs."""
+        gap = np.clip(gap, 0, None)
+        b = np.where(gap <= self.cut_arcmin, self.beam.response_theta2(np.square(np.minimum(gap, self.cut_arcmin))),
+                     0.0)
         with np.errstate(divide="ignore"):
             t0 = whole_seconds(tau[gal] / b**2)
         keep = alive[gal] & (b > 0) & (t0 <= cap)
         weight = 1.0 if self.objective == "rate-unweighted" else b[keep]
         owner, t0, p = owner[keep], t0[keep], prob[gal][keep] * weight
-        ub = np.full(rows.size, -np.inf)
+        ub = np.full(n_owners, -np.inf)
         if owner.size == 0:
             return ub
         # = lexsort((t0, owner)), on one exact integer key (t0 are whole seconds)
         order = np.argsort(owner.astype(np.int64) * (int(t0.max()) + 1) + t0.astype(np.int64))  # ties: any order
         owner, t0, p = owner[order], t0[order], p[order]
+        # per owner (a run of the sorted pairs): cumulative sums from the run's start
+        starts = np.flatnonzero(np.r_[True, owner[1:] != owner[:-1]])
         csum = np.cumsum(p)
-        starts = np.searchsorted(owner, owner, side="left")
-        P = csum - np.where(starts > 0, csum[starts - 1], 0.0)
+        base = np.r_[0.0, csum[starts[1:] - 1]]
+        P = csum - np.repeat(base, np.diff(np.r_[starts, owner.size]))
         s = P if self.objective == "probability" else P / np.maximum(self.tmin, t0)
-        np.maximum.at(ub, owner, s)
+        ub[owner[starts]] = np.maximum.reduceat(s, starts)
         return ub
 
     # -- search ------------------------------------------------------------------------------
@@ -388,7 +395,19 @@ class BeamSearch:
         h = 0.5 * self.grid_step * r
         ang = np.arange(8) * np.pi / 4
         dx, dy = np.cos(ang).astype(np.float32), np.sin(ang).astype(np.float32)
-        for _ in range(self.refine_levels if (r > 0 and full) else 0):
+        levels = self.refine_levels if (r > 0 and full) else 0
+        if levels and n > 1:
+            # the search moves at most h (1 + 1/2 + ...) from the best so far: the galaxies farther than
+            # that plus the cut can be in none of its centres' beams, so they are dropped (order kept)
+            reach = self.cut_arcmin + h * (2 - 0.5 ** (levels - 1)) * (1 + 1e-3) + 1e-3
+            near = nb_ok & (np.square(gx - bx[:, None]) + np.square(gy - by[:, None]) <= np.float32(reach**2))
+            n2 = max(int(near.sum(axis=1).max()), 1)
+            if n2 < 0.8 * n:
+                keep = np.argsort(~near, axis=1, kind="stable")[:, :n2]
+                gx, gy = np.take_along_axis(gx, keep, 1), np.take_along_axis(gy, keep, 1)
+                tau_nb, p_nb = np.take_along_axis(tau_nb, keep, 1), np.take_along_axis(p_nb, keep, 1)
+                nb_ok = np.take_along_axis(near, keep, 1)
+        for _ in range(levels):
             tx = bx[:, None] + h * dx[None, :]
             ty = by[:, None] + h * dy[None, :]
             st, Tt, _ = score(tx, ty)
@@ -457,7 +476,7 @@ class BeamSearch:
         theta2 = chord2 * (1 + chord2 / 12) / _ARCMIN**2
         inside = theta2 <= self._cut2
         owner, g, theta2 = owner[inside], g[inside], theta2[inside]
-        resp = self.beam.response_arcmin(np.sqrt(theta2))
+        resp = self.beam.response_theta2(theta2)
         with np.errstate(divide="ignore", invalid="ignore"):
             t = whole_seconds(tau[g] / (resp * resp))
         ok = (resp > 0) & (t <= cap)
@@ -490,7 +509,8 @@ class BeamSearch:
         s, T, thr = self._score(centre[None, None, :], nb[None, :], np.ones((1, nb.size), bool),
                                 np.array([cap]), vec, prob, tau)
         theta = separation_arcmin(vec[nb], centre)
-        resp = np.where(theta <= self.cut_arcmin, self.beam.response_arcmin(np.minimum(theta, self.cut_arcmin)), 0.0)
+        resp = np.where(theta <= self.cut_arcmin, self.beam.response_theta2(np.square(np.minimum(theta, self.cut_arcmin))),
+                        0.0)
         with np.errstate(divide="ignore"):
             t = whole_seconds(tau[nb] / resp**2)
         take = (theta <= self.cut_arcmin) & (resp > 0) & (t <= min(cap, thr[0, 0]))

@@ -204,7 +204,14 @@ def plan_piso(problem, search: BeamSearch, budget_s, *, fast=True):
     # tier 1: an estimate (an earlier search, or a re-score at the old centre); tier 2: a
     # full search with the galaxies and time left now. Only a current tier-2 entry at the
     # top is taken; anything else that reaches the top is searched first.
-    ub = search.upper_bounds(csr, prob, tau, alive, cap())
+    # the bounds only fall as the cap shrinks, so those of an earlier call with at least this cap hold
+    bounds = problem.__dict__.get("_upper_bounds") if fast else None
+    if bounds is not None and bounds[0] is search and bounds[1] == key and bounds[2] >= cap():
+        ub = bounds[3]
+    else:
+        ub = search.upper_bounds(csr, prob, tau, alive, cap())
+        if fast:
+            problem.__dict__["_upper_bounds"] = (search, key, cap(), ub)
     version = np.zeros(seeds.size, np.int64)
     at_centre = np.full(seeds.size, -np.inf)  # score at the current centre, as last computed
     tier = np.zeros(seeds.size, np.int8)

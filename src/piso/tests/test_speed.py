@@ -164,3 +164,35 @@ def test_flat_raw_reader_equals_astropy_reader(skymaps, monkeypatch):
             assert (a is None and b is None) or np.array_equal(a, b, equal_nan=True), key
         assert fast.meta == ref.meta
     assert L._read_flat_raw(skymaps / "S230518hbayestar.multiorder.fits") is None
+
+
+def _beams_for_theta2():
+    from piso.beams import GaussianBeam, InversePolynomialBeam, TabulatedBeam
+
+    return [VLA_S, PolynomialBeam.vla(1.5 * u.GHz), PolynomialBeam.ugmrt(0.65 * u.GHz), MEERKAT_L,
+            CosineTaperBeam.katbeam(0.82 * u.GHz), InversePolynomialBeam.atca(2.1 * u.GHz),
+            GaussianBeam(fwhm=30 * u.arcmin, frequency=1 * u.GHz),
+            TabulatedBeam(offsets=[0, 5, 10, 20], responses=[1, 0.8, 0.3, 0.05], frequency=1 * u.GHz)]
+
+
+@pytest.mark.parametrize("k", range(8))
+def test_response_theta2_equals_the_model(k):
+    """The search's response from offset² (tabulated for the cosine taper) is the model's to 1e-8,
+    inside the cut, at its edge and beyond it (where it is the model itself)."""
+    beam = _beams_for_theta2()[k]
+    cut = beam.cut_radius_arcmin
+    rng = np.random.default_rng(k)
+    theta = np.concatenate([rng.uniform(0, cut, 20000), np.linspace(0, 1.3 * cut, 5001), [cut, cut * (1 - 1e-12)],
+                            rng.uniform(cut, 2 * cut, 100)])
+    exact = beam.response_arcmin(theta)
+    got = beam.response_theta2(theta**2)
+    np.testing.assert_allclose(got, exact, rtol=0, atol=1e-8)
+    assert got.shape == theta.shape
+
+
+@settings(max_examples=60, deadline=None)
+@given(frac=st.floats(0, 1.5), ghz=st.floats(0.9, 1.7))
+def test_response_theta2_cosine_taper_any_offset(frac, ghz):
+    beam = CosineTaperBeam.katbeam(ghz * u.GHz)
+    theta = frac * beam.cut_radius_arcmin
+    assert abs(float(beam.response_theta2(np.array([theta**2]))[0]) - float(beam.response_arcmin(theta))) <= 1e-8
