@@ -257,6 +257,15 @@ class BeamSearch:
         if rows is None:
             rows = np.arange(len(indptr) - 1)
         rows = np.asarray(rows, dtype=np.intp)
+        # in pieces of about max_batch_elements pairs: small temporaries are reused, not paged in anew
+        total = np.cumsum(indptr[rows + 1] - indptr[rows])
+        cuts = np.unique(np.r_[0, np.searchsorted(total, np.arange(self.max_batch_elements, total[-1] if total.size else 0,
+                                                                    self.max_batch_elements)), rows.size])
+        return np.concatenate([np.zeros(0)] + [self._upper_bounds_part(csr, prob, tau, alive, cap, rows[a:b])
+                                               for a, b in zip(cuts[:-1], cuts[1:])])
+
+    def _upper_bounds_part(self, csr, prob, tau, alive, cap, rows):
+        indptr, indices, sep = csr
         counts = indptr[rows + 1] - indptr[rows]
         pos = np.repeat(indptr[rows] - np.cumsum(counts) + counts, counts) + np.arange(counts.sum())
         owner = np.repeat(np.arange(rows.size), counts)

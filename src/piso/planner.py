@@ -93,15 +93,30 @@ class Problem:
         return self.prob.size
 
 
-def _neighbourhoods(search, seed_vec, vec):
-    """CSR (indptr, indices, angle in arcmin) of galaxies within each seed's neighbourhood."""
+def _neighbourhoods(search, seed_vec, vec, pairs_per_piece=1 << 19):
+    """CSR (indptr, indices, angle in arcmin) of galaxies within each seed's neighbourhood.
+
+    Seeds are taken in pieces of about ``pairs_per_piece`` pairs (from the number of
+    galaxies per seed so far), so the temporaries stay small and their memory is reused."""
     radius = chord_of_arcmin(search.neighbourhood_arcmin)
-    pairs = cKDTree(seed_vec).sparse_distance_matrix(cKDTree(vec), radius, output_type="ndarray")
-    order = np.argsort(pairs["i"].astype(np.int64) * len(vec) + pairs["j"])  # = lexsort((j, i)): pairs are unique
-    i, j, chord = pairs["i"][order], pairs["j"][order], pairs["v"][order]
-    indptr = np.searchsorted(i, np.arange(len(seed_vec) + 1))
+    tree = cKDTree(vec)
+    counts, js, chords = [], [], []
+    start, step = 0, 1024
+    while start < len(seed_vec):
+        part = seed_vec[start:start + step]
+        pairs = cKDTree(part).sparse_distance_matrix(tree, radius, output_type="ndarray")
+        order = np.argsort(pairs["i"].astype(np.int64) * len(vec) + pairs["j"])  # = lexsort((j, i)): pairs are unique
+        i = pairs["i"][order]
+        counts.append(np.bincount(i, minlength=len(part)))
+        js.append(pairs["j"][order].astype(np.intp))
+        chords.append(pairs["v"][order])
+        start += len(part)
+        step = int(np.clip(pairs_per_piece * len(part) / max(len(pairs), 1), 16, 1 << 16))
+    indptr = np.r_[0, np.cumsum(np.concatenate(counts + [np.zeros(0, np.intp)]))].astype(np.intp)
+    j = np.concatenate(js + [np.zeros(0, np.intp)])
+    chord = np.concatenate(chords + [np.zeros(0)])
     sep = 2 * np.rad2deg(np.arcsin(np.clip(chord / 2, 0, 1))) * 60
-    return indptr, j.astype(np.intp), sep
+    return indptr, j, sep
 
 
 def _seeds(problem, search, spacing=0.5):
