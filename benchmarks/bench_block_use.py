@@ -90,14 +90,35 @@ def row(event, plan, inputs, start, how, wall=0.0):
         # what the block could hold at most with these slews and the region set before its end
         "bound": 1.0 - (slew + float(spare.get("after_last_set_s", 0.0))) / block,
         "why": "; ".join(w for w in why if w), "wall_s": wall,
+        # the requested block, what was given back (block ended when the region set), the
+        # efficiency rule's cost and the auto start's move past an opening wait
+        "block_h": block / 3600, "returned_h": float(s.get("block_end", {}).get("returned_s", 0.0)) / 3600,
+        "P_eff_before": float(s.get("scan_efficiency", {}).get("probability_before", s["probability"])),
+        "eff": _eff(s.get("scan_efficiency")), "moved_min": float(s.get("auto_start_moved_s", 0.0)) / 60,
     }
+
+
+def _eff(e):
+    """The efficiency rule in a few words (what it cost, or would have)."""
+    if not e:
+        return "off"
+    p0 = e["probability_before"]
+    if not e.get("applied") and not e.get("tried"):
+        return f"not needed (slews {e.get('slew_share', 0):.0%})" if "slew_share" in e else "off"
+    if not e.get("applied"):
+        return f"not applied (would cost {(p0 - e.get('probability_trial', p0)) / p0:.1%})" if p0 > 0 else "not applied"
+    if not e.get("n_lengthened"):
+        return "holds already"
+    return (f"k={e['k']:.0f}, >= {e['min_exposure_s']:.0f} s: {e['n_lengthened']} longer, {e['n_dropped']} dropped "
+            f"({(e['probability_after'] - p0) / p0:+.1%})")
 
 
 COLUMNS = [("map", "{}"), ("start", "{}"), ("how", "{}"), ("pointings", "{}"), ("scans", "{}"),
            ("targets_h", "{:.2f}"), ("cal_h", "{:.2f}"), ("slew_h", "{:.2f}"), ("wait_h", "{:.2f}"),
            ("tail_h", "{:.2f}"), ("use", "{:.0%}"), ("region_up", "{:.0%}"), ("P", "{:.4f}"),
            ("P_of_up", "{:.0%}"), ("galaxies", "{}"), ("settle_s", "{:.1f}"), ("after_set_h", "{:.2f}"),
-           ("bound", "{:.0%}"), ("wall_s", "{:.0f}"), ("why", "{}")]
+           ("bound", "{:.0%}"), ("block_h", "{:.2f}"), ("returned_h", "{:.2f}"), ("P_eff_before", "{:.4f}"),
+           ("eff", "{}"), ("moved_min", "{:.0f}"), ("wall_s", "{:.0f}"), ("why", "{}")]
 
 
 def line(r, sep=" | "):

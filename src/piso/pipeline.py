@@ -393,6 +393,33 @@ def observable_probability(inputs, offsets_s, now, *, per_galaxy=False, weighted
     return out
 
 
+def region_up_s(inputs, offset_s, now):
+    """``(first, last)``: seconds from the start of the block at ``offset_s`` after ``now``
+    at which the first galaxy of the region observable in it (up for its own time, inside
+    the declination limits) is up, and the last one sets (or the block ends); ``(nan, nan)``
+    when none is observable."""
+    from .visibility import SIDEREAL_DAY
+
+    block = float(u.Quantity(inputs.request.time_budget).to_value(u.s))
+    rise, length, need, inside, prob = _galaxy_sky(inputs, now)
+    a = float(offset_s)
+    first, last = np.full(rise.size, np.inf), np.full(rise.size, -np.inf)
+    ok = np.zeros(rise.size, bool)
+    for k in (-1, 0, 1):
+        r = rise + k * SIDEREAL_DAY
+        lo, hi = np.maximum(a, r), np.minimum(a + block, r + length)
+        win = (hi - lo >= need) & (hi > lo)
+        first = np.where(win, np.minimum(first, lo - a), first)
+        last = np.where(win, np.maximum(last, hi - a), last)
+        ok |= win
+    always = np.isinf(length) & (block >= need)
+    first, last = np.where(always, 0.0, first), np.where(always, block, last)
+    ok = (ok | always) & inside & (prob > 0)
+    if not ok.any():
+        return float("nan"), float("nan")
+    return float(first[ok].min()), float(last[ok].max())
+
+
 LEAD_SHARE = 0.1
 """``--start auto`` does not start a block long before galaxies holding this share of the
 probability observable in it are up (it would only wait)."""
@@ -485,7 +512,7 @@ def resolve_start(text, inputs, *, now=None):
         raise PisoError(f"--start: cannot read {text!r} as a time (e.g. 2026-12-14T03:00 UTC, now, auto)") from None
 
 
-def observe(inputs: Inputs, method, settings, *, iterations=4, spare_time="deepen") -> Plan:
+def observe(inputs: Inputs, method, settings, *, iterations=4, spare_time="deepen", efficiency=0.0) -> Plan:
     """Plan and schedule one block: only observable galaxies, overheads inside the budget.
 
     Galaxies that cannot be observed at all in the block (declination limit, never
@@ -499,7 +526,8 @@ def observe(inputs: Inputs, method, settings, *, iterations=4, spare_time="deepe
     most ``iterations`` times while that covers more probability; every round is
     reported in ``summary["replan_iterations"]``. Time the block still has spare then goes
     to the pointings worth most as longer exposures (``spare_time="deepen"``, see
-    :mod:`piso.observing.fill`; ``"none"``: kept free), reported in ``summary["spare_time"]``.
+    :mod:`piso.observing.fill`; ``"none"``: kept free), reported in ``summary["spare_time"]``,
+    after the efficiency rule when ``efficiency`` > 0 (:func:`piso.observing.fill.scan_efficiency`).
     """
     from astropy.time import TimeDelta
 
@@ -559,7 +587,7 @@ def observe(inputs: Inputs, method, settings, *, iterations=4, spare_time="deepe
         float(inputs.beam.cut_radius_arcmin))
     from .observing.fill import use_spare_time  # the spare-time step (helper M's hook)
     best = use_spare_time(best, inputs.telescope, settings, budget_s=block, keep_order=method.startswith("ranked"),
-                          mode=spare_time)
+                          mode=spare_time, efficiency=efficiency)
     return best.recount()
 
 
@@ -578,36 +606,85 @@ def opening_wait_s(plan):
     return 0.0
 
 
-def observe_auto(inputs, method, settings, **kwargs):
+def observe_auto(inputs, method, settings, *, efficiency=None, end_early=True, **kwargs):
     """:func:`observe` for a start piso chose (``--start auto``), moved past an opening wait.
 
     The observable-probability grid of :func:`resolve_start` sees the galaxies, not the phase
     calibrators nor the set-up and flux scans; when the block it gives still waits at least
     ``START_WAIT_S`` before its first target, the block starts that much later (whole minutes)
     and the later block is kept if it covers at least 99 % of the probability with more time
-    on source or calibrators. Returns ``(plan, settings)`` (the settings of the block kept);
-    ``summary["auto_start_moved_s"]`` says by how much it moved.
+    on source or calibrators. The efficiency rule is on (``efficiency``, default
+    :data:`piso.observing.fill.SCAN_EFFICIENCY`; 0: off). With ``end_early``, a block whose
+    region has set before its end ends then (:func:`end_block_early`): the rest is given back
+    to the observatory, in ``summary["block_end"]``. Returns ``(plan, settings)`` (the settings
+    of the block kept); ``summary["auto_start_moved_s"]`` says by how much it moved.
     """
     import dataclasses
 
     from astropy.time import TimeDelta
 
+    from .observing.fill import SCAN_EFFICIENCY
+
+    kwargs["efficiency"] = SCAN_EFFICIENCY if efficiency is None else float(efficiency)
     plan = observe(inputs, method, settings, **kwargs)
     plan.summary["auto_start_moved_s"] = 0.0
     wait = 60.0 * np.floor(opening_wait_s(plan) / 60.0)
-    if wait < START_WAIT_S:
-        return plan, settings
-    later = dataclasses.replace(settings, start=settings.start + TimeDelta(wait, format="sec"))
-    plan2 = observe(inputs, method, later, **kwargs)
+    kept = (plan, settings)
+    if wait >= START_WAIT_S:
+        later = dataclasses.replace(settings, start=settings.start + TimeDelta(wait, format="sec"))
+        plan2 = observe(inputs, method, later, **kwargs)
 
-    def use(p):
-        s = p.summary
-        return s.get("total_exposure_s", 0.0) + s.get("total_calibrator_s", 0.0) + s.get("setup_s", 0.0)
+        def use(p):
+            s = p.summary
+            return s.get("total_exposure_s", 0.0) + s.get("total_calibrator_s", 0.0) + s.get("setup_s", 0.0)
 
-    if plan2.probability >= 0.99 * plan.probability and use(plan2) > use(plan):
-        plan2.summary["auto_start_moved_s"] = float(wait)
-        return plan2, later
-    return plan, settings
+        if plan2.probability >= 0.99 * plan.probability and use(plan2) > use(plan):
+            plan2.summary["auto_start_moved_s"] = float(wait)
+            kept = (plan2, later)
+    if end_early:
+        end_block_early(kept[0], inputs, kept[1].start)
+    return kept
+
+
+END_EARLY_S = 300.0
+"""A block ends early (:func:`end_block_early`) only when that gives back at least this much."""
+
+
+def end_block_early(plan, inputs, start):
+    """End a block when its region has set: nothing more can be observed after that.
+
+    When the last galaxy of the region observable in the block sets (:func:`region_up_s`)
+    at least ``END_EARLY_S`` before the block's end, and after the block's last scan, the
+    block ends at the later of the two; the summary's ``budget_s`` becomes that length (so
+    the block-use figure is over the block the scans show) and ``summary["block_end"]``
+    gives ``requested_s``, ``block_s``, ``returned_s`` (to the observatory), ``region_up_s``
+    and a ``note``. In place; returns the plan.
+    """
+    s = plan.summary
+    block = float(s.get("budget_s", 0.0))
+    used = float(s.get("block_used_s", 0.0))
+    first, last = region_up_s(inputs, 0.0, start)
+    if not np.isfinite(last) or not plan.scans:
+        return plan
+    end = float(np.ceil(max(used, last)))
+    if block - end < END_EARLY_S:
+        return plan
+    # the longest the region stays up in a block starting any 15 min of the next 24 h
+    spans = [b - a for a, b in (region_up_s(inputs, o, start) for o in np.arange(0.0, 86400.0, AUTO_STEP_S))]
+    longest = float(np.nanmax(spans)) if np.any(np.isfinite(spans)) else last - first
+    s["block_end"] = {
+        "requested_s": block, "block_s": end, "returned_s": block - end, "region_up_s": last - first,
+        "region_sets_s": last, "region_up_longest_s": longest,
+        "note": (f"the region is up only {(last - first) / 3600:.2f} h of the {block / 3600:.2f} h block (its last "
+                 f"galaxy sets {last / 3600:.2f} h after the start; at most {longest / 3600:.2f} h from any start "
+                 f"in the next 24 h): the block ends at {end / 3600:.2f} h, {(block - end) / 3600:.2f} h given "
+                 "back to the observatory"),
+    }
+    s["budget_s"] = end
+    from astropy.time import TimeDelta
+
+    s["block_end_utc"] = (start + TimeDelta(end, format="sec")).utc.isot
+    return plan
 
 
 def make_plans(request: PlanRequest, methods=("piso",)):

@@ -29,12 +29,23 @@ import dataclasses
 
 import numpy as np
 
-__all__ = ["MODES", "use_spare_time", "deepen_exposures"]
+__all__ = ["MODES", "use_spare_time", "deepen_exposures", "scan_efficiency", "SCAN_EFFICIENCY"]
 
 MODES = ("deepen", "none")
 """``deepen``: spare time lengthens the exposures of the pointings worth most; ``none``: the
 block keeps its spare time (the summary says how much)."""
 
+SCAN_EFFICIENCY = 0.9
+"""The efficiency rule, for a block whose slews take more than ``1 - e`` of it: a target scan's
+exposure is at least ``k`` times the block's mean slew + settle before a target scan,
+``k = e / (1 - e)`` (0.9: 9 x, the slew at most 10 % of the scan and its slew). Shorter pointings are lengthened (deepened: ``depth_factor``) and the block
+is timed again; what then no longer fits is cut by value (least probability per second of
+block first). Kept only if the probability lost is at most :data:`EFFICIENCY_MAX_LOSS`
+(else a smaller ``k``, :data:`FALLBACK_K`)."""
+EFFICIENCY_MAX_LOSS = 0.05
+"""Largest share of the block's probability the efficiency rule may give up."""
+FALLBACK_K = (6.0, 4.0)
+"""Smaller ``k`` the efficiency rule tries, in turn, when ``k`` of :data:`SCAN_EFFICIENCY` costs too much."""
 MIN_SPARE_S = 120.0
 """Less spare time than this is left as it is."""
 ROUNDS = 6
@@ -111,7 +122,8 @@ def _luminosity_limit(summary):
     return lim.get("luminosity_erg_s_hz")
 
 
-def use_spare_time(plan, telescope, settings, *, budget_s, keep_order=False, mode="deepen", schedule=None):
+def use_spare_time(plan, telescope, settings, *, budget_s, keep_order=False, mode="deepen", schedule=None,
+                   efficiency=0.0):
     """The block with its spare time given to the pointings worth most (see the module docstring).
 
     Parameters
@@ -128,6 +140,9 @@ def use_spare_time(plan, telescope, settings, *, budget_s, keep_order=False, mod
     schedule : callable, optional
         ``schedule(plan) -> Plan`` (default: :func:`piso.schedule.schedule_plan` with the
         arguments above); for tests.
+    efficiency : float
+        With ``mode="deepen"``, first the efficiency rule (:func:`scan_efficiency`, e.g.
+        :data:`SCAN_EFFICIENCY`; 0: off), reported in ``summary["scan_efficiency"]``.
 
     Returns
     -------
@@ -155,6 +170,12 @@ def use_spare_time(plan, telescope, settings, *, budget_s, keep_order=False, mod
             got.summary["ordering"] = s0.get("ordering")
             return got
 
+    eff = None
+    if mode == "deepen" and efficiency > 0:
+        plan, eff = scan_efficiency(plan, schedule, efficiency=efficiency)
+        s0 = plan.summary
+        spare0 = _spare(s0)
+        info.update(spare_s=spare0, spare_left_s=spare0)
     best = plan
     if mode == "deepen" and plan.pointings and plan.scans and spare0 >= MIN_SPARE_S:
         tel = get_telescope(telescope)
@@ -212,7 +233,93 @@ def use_spare_time(plan, telescope, settings, *, budget_s, keep_order=False, mod
         info["reason"] = "after the last pointing has set"
     info["note"] = _note(best, info, mode)
     best.summary["spare_time"] = info
+    if eff is not None:
+        best.summary["scan_efficiency"] = eff
     return best
+
+
+def _target_overhead_s(plan):
+    """Mean seconds of slew (with settle) before a target scan of the block."""
+    sl = [x.slew_s for x in plan.scans if x.kind == "target"]
+    return float(np.mean(sl)) if sl else 0.0
+
+
+def scan_efficiency(plan, schedule, *, efficiency=SCAN_EFFICIENCY, max_loss=EFFICIENCY_MAX_LOSS, rounds=3):
+    """The block with every pointing exposed at least ``k`` times its expected slew + settle.
+
+    Only for a block whose slews take more than ``1 - efficiency`` of it (``slew_share``).
+    ``k = efficiency / (1 - efficiency)``; the expected overhead ``o`` is the block's mean
+    slew before a target scan. Pointings shorter than ``k o`` get ``ceil(k o)`` seconds (the
+    extra time deepens them: ``planned_exposure_s``, ``depth_factor``) and ``schedule`` times
+    the block again in its order, cutting by value what no longer fits; repeated (at most
+    ``rounds``) while the new block's own mean overhead asks for more. The new block is kept
+    when it has more time on source or calibrators and keeps at least ``1 - max_loss`` of
+    the probability (only fewer pointings, never a
+    pointing shortened: every galaxy still claimed is reached); else the same with the
+    smaller ``k`` of :data:`FALLBACK_K`, else the block stays as it was.
+
+    Returns
+    -------
+    (plan, info)
+        ``info``: ``efficiency``, ``k`` (the one kept, or the first tried), ``overhead_s``
+        (``o`` of the block kept), ``min_exposure_s``, ``n_lengthened``, ``n_dropped``,
+        ``probability_before`` / ``_after`` (``_trial``: of the first ``k`` when nothing was
+        kept), ``applied``, ``holds`` (the rule on every pointing of the block kept), ``tried``
+        ([k, probability]) and a ``note``.
+    """
+    k0 = efficiency / (1.0 - efficiency) if 0 < efficiency < 1 else 0.0
+    p0 = float(plan.probability)
+    o0 = _target_overhead_s(plan)
+    info = {"efficiency": efficiency, "k": k0, "overhead_s": o0, "min_exposure_s": float(np.ceil(k0 * o0)),
+            "n_lengthened": 0, "n_dropped": 0, "probability_before": p0, "probability_after": p0,
+            "applied": False, "tried": []}
+    if k0 <= 0 or not plan.pointings or not plan.scans:
+        info["note"] = "efficiency rule off"
+        return plan, info
+    base = {p.name: float(p.extra.get("planned_exposure_s", p.exposure_s)) for p in plan.pointings}
+    block = float(plan.summary.get("budget_s", 0.0))
+    share = float(plan.summary.get("total_slew_s", 0.0)) / block if block > 0 else 0.0
+    info["slew_share"] = share
+    if share <= 1.0 - efficiency:
+        info["note"] = f"slews {share:.0%} of the block: the efficiency rule is not needed"
+        return plan, info
+    if all(p.exposure_s >= k0 * o0 - 1e-6 for p in plan.pointings):
+        info.update(applied=True, holds=True)
+        info["note"] = f"every pointing already at least {k0:.0f} x the {o0:.0f} s mean slew + settle"
+        return plan, info
+    lum = _luminosity_limit(plan.summary)
+    for k in [k0] + [x for x in FALLBACK_K if x < k0]:
+        short0 = {p.name for p in plan.pointings if p.exposure_s < k * o0 - 1e-6}
+        cur, o = plan, o0
+        for _ in range(rounds):
+            floor_s = float(np.ceil(k * o))
+            t_now = np.array([p.exposure_s for p in cur.pointings])
+            if np.all(t_now >= floor_s - 1e-6):
+                break
+            cur = schedule(_with_exposures(cur, np.maximum(t_now, floor_s), base, lum))
+            o = _target_overhead_s(cur)
+            if not cur.pointings:
+                break
+        p1 = float(cur.probability)
+        info["tried"].append([k, p1])
+        if not cur.pointings or p1 < (1.0 - max_loss) * p0 - 1e-12 or _on_source(cur.summary) <= _on_source(
+                plan.summary) + 1.0:
+            continue  # too costly, or no more time on source or calibrators
+        lengthened = [p.name for p in cur.pointings if p.exposure_s > base[p.name] + 0.5 and p.name in short0]
+        info.update(k=k, overhead_s=o, min_exposure_s=float(np.ceil(k * o)), n_lengthened=len(lengthened),
+                    n_dropped=len(plan.pointings) - len(cur.pointings), probability_after=p1, applied=True,
+                    holds=all(p.exposure_s >= k * o - 0.5 for p in cur.pointings))
+        info["note"] = (f"scan efficiency: {len(lengthened)} pointings lengthened to >= {info['min_exposure_s']:.0f} s "
+                        f"({k:.0f} x the {o:.0f} s mean slew + settle), {info['n_dropped']} dropped, probability "
+                        f"{p0:.4f} -> {p1:.4f} ({(p1 - p0) / p0:+.1%})" if p0 > 0 else "scan efficiency applied")
+        return cur, info
+    p1 = info["tried"][0][1]
+    info["probability_trial"] = p1
+    info["note"] = (f"scan efficiency not applied: pointings of >= {k0:.0f} x the slew would cost "
+                    f"{(p0 - p1) / p0:.1%} of the probability (at most {max_loss:.0%} allowed, and only for more "
+                    f"time on source; also tried {', '.join(f'{x:.0f} x' for x in FALLBACK_K if x < k0)})"
+                    if p0 > 0 else "scan efficiency not applied")
+    return plan, info
 
 
 def _delay_tolerance(plan, start, block_s):

@@ -101,29 +101,168 @@ def _check_block(plan, start, budget_s):
     assert used == pytest.approx(s["block_used_s"], abs=2.0)
 
 
-@pytest.mark.parametrize("event,physical", [(0, False), (24, True)])
-def test_auto_block_is_used_and_spare_time_keeps_the_invariants(shared_data, event, physical):
-    """--start auto: >= 90 % of the block on source or calibrators (#0); on #24, whose region is
-    up only ~6 h of the 7.5 h block, the block is used but for the time after its last pointing
-    has set and the slews (within 5 %). The spare-time step keeps every invariant: whole
-    pointings, every claimed galaxy reached, inside the block, summary = tables, only exposure added."""
-    inputs, sett, plan = _block(shared_data, event, 1500)
-    budget = 7.5 * 3600
+def _use_from_scans(plan):
+    """Share of the block on source or calibrators (with set-up), from the scans alone."""
+    on = sum(x.exposure_s + x.setup_s for x in plan.scans)
+    return on / plan.summary["budget_s"]
+
+
+@pytest.mark.parametrize("event", [0, 24])
+def test_auto_block_is_used_and_spare_time_keeps_the_invariants(shared_data, event):
+    """--start auto: >= 90 % of the block on source or calibrators, the figure recomputed from the
+    scans (#0; #24, whose region is up only ~6 h, over the block that ends when it sets). The
+    spare-time step keeps every invariant: whole pointings, every claimed galaxy reached, inside
+    the block, summary = tables, only exposure added."""
+    inputs, sett, plan = _block(shared_data, event, 1500 if event == 0 else 5000)
+    budget = plan.summary["budget_s"]
     _check_block(plan, sett.start, budget)
     s = plan.summary
     spare = s["spare_time"]
-    if physical:
-        assert spare["after_last_set_s"] > 0.1 * budget
-        lost = (spare["after_last_set_s"] + s["total_slew_s"]) / budget
-        assert _use(plan) >= 1 - lost - 0.05, (spare, _use(plan))
-        assert spare["n_deepened"] > 0 and spare["spare_left_s"] < spare["spare_s"]
-    else:
-        assert _use(plan) >= 0.9, (spare, _use(plan))
+    assert _use(plan) == pytest.approx(_use_from_scans(plan)) and _use(plan) >= 0.9, (spare, _use(plan))
     planned = sum(float(p.extra.get("planned_exposure_s", p.exposure_s)) for p in plan.pointings)
-    assert s["total_exposure_s"] == pytest.approx(planned + spare["extra_exposure_s"])
+    assert s["total_exposure_s"] == pytest.approx(sum(p.exposure_s for p in plan.pointings))
+    # deepened (spare time, efficiency rule): only exposure added to what was planned
+    assert s["total_exposure_s"] - planned >= spare["extra_exposure_s"] - 1.0
     from piso.pipeline import START_WAIT_S, opening_wait_s
 
     assert opening_wait_s(plan) < START_WAIT_S or s["auto_start_moved_s"] == 0  # moved, or moving did not help
+
+
+def _altitudes(inputs, t0, hours, step_s=600.0):
+    """Elevation (deg) of the region's galaxies every ``step_s`` from ``t0`` over ``hours``, by
+    astropy's AltAz (no refraction), shape (times, galaxies); and the times (s from t0)."""
+    from astropy.coordinates import AltAz, SkyCoord
+    from astropy.time import TimeDelta
+
+    pr, cat = inputs.problem, inputs.catalog
+    dt = np.arange(0.0, hours * 3600.0 + 1.0, step_s)
+    times = t0 + TimeDelta(dt, format="sec")
+    sky = SkyCoord(cat.ra_deg[pr.index] * u.deg, cat.dec_deg[pr.index] * u.deg)
+    frame = AltAz(obstime=times[:, None], location=inputs.telescope.location)
+    return sky[None, :].transform_to(frame).alt.deg, dt
+
+
+def _inside_dec(inputs):
+    tel, pr, cat = inputs.telescope, inputs.problem, inputs.catalog
+    dec = cat.dec_deg[pr.index]
+    return (dec >= u.Quantity(tel.dec_min).to_value(u.deg)) & (dec <= u.Quantity(tel.dec_max).to_value(u.deg))
+
+
+def test_auto_block_ends_when_the_region_sets(shared_data):
+    """#24's region is up ~6 h a day at the VLA: no 7.5 h block keeps it up. The auto block ends
+    when its last galaxy sets and says so: block length = requested - given back, the scans end
+    inside it, and by astropy's AltAz no galaxy of the region is above the elevation limit from
+    then to the requested end; the longest time the region is up from any start of the next
+    24 h (brute force on AltAz, 10 min steps) is what the summary reports, and short of 7.5 h."""
+    inputs, sett, plan = _block(shared_data, 24, 1000)
+    s = plan.summary
+    be = s["block_end"]
+    assert be["requested_s"] == 7.5 * 3600 and s["budget_s"] == be["block_s"] == be["requested_s"] - be["returned_s"]
+    assert be["returned_s"] >= 300 and "given back" in be["note"]
+    assert max((Time(x.stop_utc) - sett.start).to_value(u.s) for x in plan.scans) <= s["budget_s"] + 1e-3
+    assert abs((Time(s["block_end_utc"]) - sett.start).to_value(u.s) - s["budget_s"]) < 1e-3
+    lim = u.Quantity(inputs.telescope.elevation_limit).to_value(u.deg)
+    alt, dt = _altitudes(inputs, sett.start, 7.5, 300.0)
+    inside = _inside_dec(inputs)
+    after = dt > s["budget_s"] + 60.0
+    assert after.any()
+    up_after = (alt[after] > lim) & inside
+    assert inputs.problem.prob[up_after.any(axis=0)].sum() <= 1e-3 * inputs.problem.prob.sum()
+    # the region's span (first rise to last set, any galaxy) for each start in the next 24 h
+    alt, dt = _altitudes(inputs, sett.start, 24 + 7.5, 600.0)
+    up = ((alt > lim) & inside).any(axis=1)
+    spans = []
+    for a in np.arange(0.0, 86400.0, 900.0):
+        w = (dt >= a) & (dt <= a + 7.5 * 3600)
+        t = dt[w][up[w]]
+        spans.append(t.max() - t.min() if t.size else 0.0)
+    assert max(spans) < 7.5 * 3600 - 1800
+    assert be["region_up_longest_s"] == pytest.approx(max(spans), abs=1800.0)
+    assert be["region_up_s"] == pytest.approx(spans[0], abs=1800.0)
+
+
+def test_auto_start_against_a_brute_force_scan_of_starts(skymaps):
+    """On a real map, each start of the next 24 h (15 min steps) scored by brute force on astropy
+    AltAz (10 min samples): each galaxy counts with its probability x the share of the block it is
+    up when that is at least its own time. The auto start scores within 95 % of the best start
+    (less the sampling error), and no earlier start near the best has the region up at once
+    (galaxies with 10 % of the probability observable in its block up within 15 min)."""
+    from piso.catalogs.synthetic import uniform_in_volume
+    from piso.localization import Localization
+    from piso.pipeline import AUTO_SHARE, AUTO_STEP_S, LEAD_SHARE, PlanRequest, prepare, resolve_start
+
+    path = skymaps / "S230518hbayestar.multiorder.fits"
+    if not path.exists():
+        pytest.skip("map missing")
+    block = 7.5 * 3600
+    inputs = prepare(PlanRequest(skymap=str(path), catalog=uniform_in_volume(Localization.read(path), 600, seed=3),
+                                 time_budget=block * u.s))
+    pr = inputs.problem
+    need = np.maximum(inputs.exposure.on_axis_time_s(pr.distance_mpc), inputs.exposure.minimum_s)
+    lim = u.Quantity(inputs.telescope.elevation_limit).to_value(u.deg)
+    alt, dt = _altitudes(inputs, NOW, 24 + 7.5, 600.0)
+    up = (alt > lim) & _inside_dec(inputs)
+    score, lead = [], []
+    for a in np.arange(0.0, 86400.0, AUTO_STEP_S):
+        w = (dt >= a) & (dt < a + block)
+        u_ = up[w]
+        # longest run of samples up inside the block, per galaxy (600 s per sample)
+        run, best = np.zeros(u_.shape[1]), np.zeros(u_.shape[1])
+        for row in u_:
+            run = np.where(row, run + 600.0, 0.0)
+            best = np.maximum(best, run)
+        ok = best >= need
+        score.append(float((pr.prob * ok * np.minimum(best, block) / block).sum()))
+        first = np.where(u_.any(axis=0), np.argmax(u_, axis=0) * 600.0, np.inf)
+        p_ok = pr.prob[ok].sum()
+        lead.append(pr.prob[ok & (first <= AUTO_STEP_S)].sum() >= LEAD_SHARE * p_ok if p_ok > 0 else False)
+    score = np.array(score)
+    start, how = resolve_start("auto", inputs, now=NOW)
+    off = (start - NOW).to_value(u.s)
+    k = int(np.floor(off / AUTO_STEP_S))
+    tol = 600.0 / block * pr.prob.sum()  # one sample of up time per galaxy
+    assert max(score[k], score[min(k + 1, score.size - 1)]) >= AUTO_SHARE * score.max() - 2 * tol, (how, score)
+    for j in range(max(0, k - 1)):
+        if score[j] >= AUTO_SHARE * score.max() + 2 * tol:
+            assert not lead[j], (j, how)  # an earlier start near the best would have waited
+
+
+def test_efficiency_rule_holds_on_every_scan_and_says_what_it_costs(shared_data):
+    """The efficiency rule on #14 (a mosaic of short scans, slews ~12 % of the block): every target
+    scan belongs to a pointing exposed >= k x the block's mean slew before a target scan
+    (recomputed from the scans), at most 5 % of the probability given up against the same block
+    without the rule, more time on source or calibrators, and the block stays whole and reached."""
+    from piso.calibrators.select import CalibratorSettings
+    from piso.catalogs.synthetic import uniform_in_volume
+    from piso.localization import Localization
+    from piso.observing.fill import EFFICIENCY_MAX_LOSS, SCAN_EFFICIENCY
+    from piso.pipeline import PlanRequest, observe, prepare
+    from piso.schedule import ScheduleSettings
+
+    path = shared_data / "simulated" / "bns_hlv_design_14.multiorder.fits.gz"
+    if not path.exists():
+        pytest.skip("map missing")
+    inputs = prepare(PlanRequest(skymap=str(path), catalog=uniform_in_volume(Localization.read(path), 5000, seed=1),
+                                 time_budget=7.5 * u.h))
+    # no time-limited local search: the same order in both blocks, whatever the machine's load
+    sett = ScheduleSettings(start=Time("2026-12-15T19:00:00"), calibrators=CalibratorSettings(band="S"),
+                            max_seconds=0.0)
+    off = observe(inputs, "piso", sett, spare_time="none")
+    on = observe(inputs, "piso", sett, efficiency=SCAN_EFFICIENCY)
+    eff = on.summary["scan_efficiency"]
+    assert eff["applied"] and eff["n_lengthened"] > 0, eff
+    _check_block(on, sett.start, 7.5 * 3600)
+    tslew = [x.slew_s for x in on.scans if x.kind == "target"]
+    assert eff["overhead_s"] == pytest.approx(np.mean(tslew))
+    exp = {p.name: p.exposure_s for p in on.pointings}
+    for x in on.scans:
+        if x.kind == "target":
+            assert exp[x.pointing] >= eff["k"] * np.mean(tslew) - 0.5
+    assert eff["probability_before"] == pytest.approx(off.probability)
+    assert on.probability == pytest.approx(eff["probability_after"])
+    assert on.probability >= (1 - EFFICIENCY_MAX_LOSS) * off.probability
+    assert _use(on) > _use(off)
+    assert str(round(100 * (on.probability - off.probability) / off.probability, 1)) in eff["note"]
 
 
 def test_auto_start_does_not_wait_for_the_region(shared_data):
