@@ -185,6 +185,11 @@ def run(args):
                 if plans[m].summary.get("spare_time", {}).get("note"):
                     print(f"# {plans[m].summary['spare_time']['note']}"
                           + (f" ({m})" if len(methods) > 1 else ""), file=out)
+        for m in methods:  # the efficiency rule and a block that ends early (pipeline.observe_auto)
+            for key in ("scan_efficiency", "block_end"):
+                note = plans[m].summary.get(key, {}).get("note")
+                if note and (key == "block_end" or not args.quiet):
+                    print(f"# {note}" + (f" ({m})" if len(methods) > 1 else ""), file=out)
     from ..export import event_name
 
     for m in methods:

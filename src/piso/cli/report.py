@@ -43,6 +43,10 @@ def summary_rows(plan):
                                    f"targets {_fmt_time(s.get('total_exposure_s', 0))}, calibrators "
                                    f"{_fmt_time(s.get('total_calibrator_s', 0))}, slews "
                                    f"{_fmt_time(s.get('total_slew_s', 0))}, waits {_fmt_time(s.get('idle_s', 0))}"))
+    if s.get("block_end"):
+        rows.append(("given back", f"{_fmt_time(s['block_end']['returned_s'])} of the "
+                                   f"{_fmt_time(s['block_end']['requested_s'])} requested: the region is up only "
+                                   f"{_fmt_time(s['block_end']['region_up_s'])} of it"))
     if "total_slew_deg" in s:
         rows.append(("total slew", f"{s['total_slew_deg']:.1f} deg, {_fmt_time(s.get('total_slew_s', 0))}"
                                    f"; idle {_fmt_time(s.get('idle_s', 0))}"))
