@@ -99,13 +99,13 @@ class Scan:
 def block_edges(plan):
     """(start, end) of the block as astropy Time, either None when the plan is unscheduled.
 
-    ``end`` is the start plus the budget when the summary has one, else the
-    summary's ``end_utc``.
+    ``end`` is the start plus the budget when the summary has one (the shortened block of
+    a block that ended when its region set, ``block_end``), else the summary's ``end_utc``.
     """
     s = plan.summary or {}
     start = _time(s.get("start_utc"))
     end = None
-    budget = _f(s.get("time_budget_s", s.get("budget_s")))
+    budget = _f((s.get("block_end") or {}).get("block_s", s.get("time_budget_s", s.get("budget_s"))))
     if start is not None and np.isfinite(budget) and s.get("slew_in_budget", True):
         import astropy.units as u
 
