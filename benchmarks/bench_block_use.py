@@ -70,6 +70,9 @@ def row(event, plan, inputs, start, how, wall=0.0):
     up = float(s.get("region_probability_up", 0.0))
     n_up = len(inputs.problem) - int(s.get("unobservable_galaxies", {}).get("n_galaxies", 0))
     spare = s.get("spare_time", {})
+    # the block after its last pointing has set (of the block as it ended, see block_end)
+    returned = float(s.get("block_end", {}).get("returned_s", 0.0))
+    after_set = max(0.0, float(spare.get("after_last_set_s", 0.0)) - returned)
     why = []
     if s.get("left_out"):
         why.append("left out: " + ", ".join(f"{k} {v}" for k, v in s["left_out"].items()))
@@ -86,13 +89,13 @@ def row(event, plan, inputs, start, how, wall=0.0):
         "P_of_up": float(s["probability"]) / up if up > 0 else 0.0,
         "galaxies": f"{s.get('n_galaxies', 0)}/{n_up}",
         "settle_s": slew / max(1, s.get("n_scans", 1)),
-        "after_set_h": float(spare.get("after_last_set_s", 0.0)) / 3600,
+        "after_set_h": after_set / 3600,
         # what the block could hold at most with these slews and the region set before its end
-        "bound": 1.0 - (slew + float(spare.get("after_last_set_s", 0.0))) / block,
+        "bound": 1.0 - (slew + after_set) / block,
         "why": "; ".join(w for w in why if w), "wall_s": wall,
         # the requested block, what was given back (block ended when the region set), the
         # efficiency rule's cost and the auto start's move past an opening wait
-        "block_h": block / 3600, "returned_h": float(s.get("block_end", {}).get("returned_s", 0.0)) / 3600,
+        "block_h": block / 3600, "returned_h": returned / 3600,
         "P_eff_before": float(s.get("scan_efficiency", {}).get("probability_before", s["probability"])),
         "eff": _eff(s.get("scan_efficiency")), "moved_min": float(s.get("auto_start_moved_s", 0.0)) / 60,
     }
@@ -150,7 +153,10 @@ def main(argv=None):
         text = [f"# Block use with --start {a.start} ({a.telescope} {a.band}, calibrators {cal}, {a.n} synthetic "
                 f"galaxies, 7.5 h, now = {a.now} UTC)", "",
                 "`PYTHONPATH=src python benchmarks/bench_block_use.py " + " ".join(argv or sys.argv[1:]) + "`", "",
-                "use = (targets + calibrators and set-up) / block; region_up = share of the region's probability "
+                "use = (targets + calibrators and set-up) / block (block_h: the block as it ended; returned_h: given "
+                "back to the observatory when the region set; eff: the efficiency rule, its k, minimum exposure "
+                "and probability cost; P_eff_before: the probability before it; moved_min: the auto start moved "
+                "past an opening wait); region_up = share of the region's probability "
                 "up in the block; P_of_up = probability covered / probability up; settle_s = slew seconds per "
                 "scan; after_set_h = block after its last pointing has set; bound = 1 - (slews + after_set) / "
                 "block, the most the block could be on source or calibrators with these pointings.", "",

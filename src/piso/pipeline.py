@@ -393,11 +393,11 @@ def observable_probability(inputs, offsets_s, now, *, per_galaxy=False, weighted
     return out
 
 
-def region_up_s(inputs, offset_s, now):
+def region_up_s(inputs, offset_s, now, mask=None):
     """``(first, last)``: seconds from the start of the block at ``offset_s`` after ``now``
     at which the first galaxy of the region observable in it (up for its own time, inside
     the declination limits) is up, and the last one sets (or the block ends); ``(nan, nan)``
-    when none is observable."""
+    when none is observable. ``mask``: only these galaxies of ``inputs.problem``."""
     from .visibility import SIDEREAL_DAY
 
     block = float(u.Quantity(inputs.request.time_budget).to_value(u.s))
@@ -415,6 +415,8 @@ def region_up_s(inputs, offset_s, now):
     always = np.isinf(length) & (block >= need)
     first, last = np.where(always, 0.0, first), np.where(always, block, last)
     ok = (ok | always) & inside & (prob > 0)
+    if mask is not None:
+        ok &= np.asarray(mask, bool)
     if not ok.any():
         return float("nan"), float("nan")
     return float(first[ok].min()), float(last[ok].max())
@@ -651,38 +653,50 @@ END_EARLY_S = 300.0
 
 
 def end_block_early(plan, inputs, start):
-    """End a block when its region has set: nothing more can be observed after that.
+    """End a block when nothing more can be observed in it.
 
-    When the last galaxy of the region observable in the block sets (:func:`region_up_s`)
-    at least ``END_EARLY_S`` before the block's end, and after the block's last scan, the
-    block ends at the later of the two; the summary's ``budget_s`` becomes that length (so
-    the block-use figure is over the block the scans show) and ``summary["block_end"]``
-    gives ``requested_s``, ``block_s``, ``returned_s`` (to the observatory), ``region_up_s``
-    and a ``note``. In place; returns the plan.
+    After the block's last scan, what could still be observed is a galaxy of the region not
+    yet covered that is up for its own time (:func:`region_up_s`) or more time on a pointing
+    of the block whose centre is still up. When the later of those ends (and of the last scan)
+    is at least ``END_EARLY_S`` before the block's end, the block ends then: the summary's
+    ``budget_s`` becomes that length (so the block-use figure is over the block the scans
+    show), ``block_end_utc`` its end, and ``summary["block_end"]`` gives ``requested_s``,
+    ``block_s``, ``returned_s`` (given back to the observatory), ``region_up_s`` (first rise
+    to last set of the region in the block), ``region_up_longest_s`` (the most from any start
+    of the next 24 h, 15 min steps) and a ``note``. In place; returns the plan.
     """
+    from astropy.time import Time, TimeDelta
+
     s = plan.summary
     block = float(s.get("budget_s", 0.0))
     used = float(s.get("block_used_s", 0.0))
-    first, last = region_up_s(inputs, 0.0, start)
-    if not np.isfinite(last) or not plan.scans:
+    if not plan.scans or block - used < END_EARLY_S:
         return plan
-    end = float(np.ceil(max(used, last)))
+    first, last = region_up_s(inputs, 0.0, start)
+    if not np.isfinite(last):
+        return plan
+    claimed = np.concatenate([np.asarray(p.galaxies["id"]).astype(str) for p in plan.pointings] or [[]])
+    ids = np.asarray(inputs.catalog.id)[inputs.problem.index].astype(str)
+    _, last_free = region_up_s(inputs, 0.0, start, mask=~np.isin(ids, claimed))
+    sets = [min(block, (Time(p.extra["set_utc"], format="isot", scale="utc") - start).to_value(u.s))
+            if p.extra.get("set_utc") else block for p in plan.pointings]
+    end = float(np.ceil(max([used] + sets + ([last_free] if np.isfinite(last_free) else []))))
     if block - end < END_EARLY_S:
         return plan
     # the longest the region stays up in a block starting any 15 min of the next 24 h
     spans = [b - a for a, b in (region_up_s(inputs, o, start) for o in np.arange(0.0, 86400.0, AUTO_STEP_S))]
     longest = float(np.nanmax(spans)) if np.any(np.isfinite(spans)) else last - first
+    why = ("every galaxy of the region still up is covered and the block's pointings have set"
+           if end < last - 1.0 else "the region has set")
     s["block_end"] = {
         "requested_s": block, "block_s": end, "returned_s": block - end, "region_up_s": last - first,
         "region_sets_s": last, "region_up_longest_s": longest,
-        "note": (f"the region is up only {(last - first) / 3600:.2f} h of the {block / 3600:.2f} h block (its last "
-                 f"galaxy sets {last / 3600:.2f} h after the start; at most {longest / 3600:.2f} h from any start "
-                 f"in the next 24 h): the block ends at {end / 3600:.2f} h, {(block - end) / 3600:.2f} h given "
-                 "back to the observatory"),
+        "note": (f"the region is up only {(last - first) / 3600:.2f} h of the {block / 3600:.2f} h block (at most "
+                 f"{longest / 3600:.2f} h from any start in the next 24 h); nothing more can be observed after "
+                 f"{end / 3600:.2f} h ({why}): the block ends then, {(block - end) / 3600:.2f} h given back to "
+                 "the observatory"),
     }
     s["budget_s"] = end
-    from astropy.time import TimeDelta
-
     s["block_end_utc"] = (start + TimeDelta(end, format="sec")).utc.isot
     return plan
 
