@@ -159,6 +159,10 @@ def test_auto_block_ends_when_the_region_sets(shared_data):
     be = s["block_end"]
     assert be["requested_s"] == 7.5 * 3600 and s["budget_s"] == be["block_s"] == be["requested_s"] - be["returned_s"]
     assert be["returned_s"] >= 300 and "given back" in be["note"]
+    from piso.cli.report import summary_rows
+
+    rows = dict(summary_rows(plan))
+    assert "given back" in rows and "region is up only" in rows["given back"]
     assert max((Time(x.stop_utc) - sett.start).to_value(u.s) for x in plan.scans) <= s["budget_s"] + 1e-3
     assert abs((Time(s["block_end_utc"]) - sett.start).to_value(u.s) - s["budget_s"]) < 1e-3
     lim = u.Quantity(inputs.telescope.elevation_limit).to_value(u.deg)
