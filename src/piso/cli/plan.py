@@ -95,6 +95,10 @@ def add_parser(sub):
                    help="time the block has left once its pointings are placed: deepen = longer exposures "
                         "for the pointings of most probability (fainter luminosity limit, reported per "
                         "pointing); none = leave it free (the summary says how much)")
+    b.add_argument("--scan-efficiency", type=float, default=0.9, metavar="E",
+                   help="with --start auto and --spare-time deepen, when slews take more than 1-E of the block: "
+                        "every pointing exposed >= E/(1-E) x the mean slew + settle (at most 5%% of the "
+                        "probability given up; 0 = off; default 0.9)")
     b.add_argument("--no-schedule", action="store_true",
                    help="only choose the pointings (no order, visibility or slews)")
     b.add_argument("--slew-in-budget", action=argparse.BooleanOptionalAction, default=True,
@@ -157,6 +161,8 @@ def run(args):
         for m, fmt, path, files in exports])
     # refuse before the work, not after (leftovers of a killed earlier run are cleaned first)
     check_targets(written, force=args.force)
+    if not 0 <= args.scan_efficiency < 1:
+        raise PisoError(f"--scan-efficiency must be in [0, 1), got {args.scan_efficiency}")
     inputs = prepare(request_from_args(args))
     out = sys.stdout
     print(limit_line(inputs), file=out)
@@ -174,7 +180,8 @@ def run(args):
         if str(args.start).lower() == "auto":  # moved past an opening wait (pipeline.observe_auto)
             from ..pipeline import observe_auto
 
-            plans[methods[0]], settings = observe_auto(inputs, methods[0], settings, spare_time=args.spare_time)
+            plans[methods[0]], settings = observe_auto(inputs, methods[0], settings, spare_time=args.spare_time,
+                                                       efficiency=args.scan_efficiency)
             if settings.start != start:
                 how += f"; moved {(settings.start - start).to_value(u.min):.0f} min later: the block waited " \
                        "for its first target"
