@@ -304,3 +304,65 @@ def test_auto_start_does_not_wait_for_the_region(shared_data):
     assert up_soon(start) >= LEAD_SHARE * 0.9, how
     earliest = NOW + TimeDelta(AUTO_STEP_S * np.flatnonzero(grid >= AUTO_SHARE * grid.max())[0], format="sec")
     assert (start - earliest).to_value(u.h) > 1 and up_soon(earliest) == 0.0
+
+
+# --- the efficiency rule on synthetic blocks ---------------------------------------------------
+
+
+def _fake_schedule(budget_s, slew_s):
+    """A stand-in for schedule_plan: each target scan costs ``slew_s`` before it; the pointings
+    of most probability per second of block are kept while they fit, in the plan's order."""
+    from piso.observing.scans import Scan
+    from piso.plan import Plan
+
+    def schedule(plan):
+        ps = list(plan.pointings)
+        value = sorted(range(len(ps)), key=lambda i: -ps[i].probability / (ps[i].exposure_s + slew_s))
+        keep, used = set(), 0.0
+        for i in value:
+            if used + ps[i].exposure_s + slew_s <= budget_s:
+                keep.add(i)
+                used += ps[i].exposure_s + slew_s
+        kept = [p for i, p in enumerate(ps) if i in keep]
+        scans = [Scan(name=p.name, kind="target", ra_deg=p.ra_deg, dec_deg=p.dec_deg, exposure_s=p.exposure_s,
+                      pointing=p.name, slew_s=slew_s, probability=p.probability) for p in kept]
+        summary = dict(plan.summary, budget_s=budget_s, total_slew_s=slew_s * len(kept), total_calibrator_s=0.0,
+                       total_exposure_s=float(sum(p.exposure_s for p in kept)), block_used_s=used, idle_s=0.0)
+        return Plan(pointings=kept, summary=summary, scans=scans)
+
+    return schedule
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.tuples(st.floats(1e-4, 0.05), st.integers(20, 150)), min_size=2, max_size=40),
+       st.integers(5, 25), st.floats(0.5, 1.5))
+def test_efficiency_rule_invariants(rows, slew_s, fill):
+    """Whatever it does, the rule never shortens a pointing nor adds one; when it keeps its block
+    every pointing is >= k x the block's mean slew, the block has more time on source and at
+    most EFFICIENCY_MAX_LOSS of the probability is given up; else the block is the one given."""
+    from piso.observing.fill import EFFICIENCY_MAX_LOSS, scan_efficiency
+    from piso.plan import Plan, Pointing
+
+    ps = [Pointing(name=f"P{i:03d}", ra_deg=0.0, dec_deg=0.0, exposure_s=float(t), probability=p,
+                   beam_probability=p, galaxies={"id": np.array(["g"]), "time_needed_s": np.array([float(t)])})
+          for i, (p, t) in enumerate(rows)]
+    budget = fill * sum(p.exposure_s + slew_s for p in ps)
+    schedule = _fake_schedule(budget, float(slew_s))
+    plan = schedule(Plan(pointings=ps, summary={}))
+    if not plan.pointings:
+        return
+    got, info = scan_efficiency(plan, schedule)
+    before = {p.name: p.exposure_s for p in plan.pointings}
+    orig = {p.name: p.exposure_s for p in ps}
+    assert {p.name for p in got.pointings} <= set(orig)
+    assert all(p.exposure_s >= orig[p.name] for p in got.pointings)
+    if got is plan:
+        assert info["probability_after"] == pytest.approx(plan.probability)
+        if info.get("applied"):
+            assert all(t >= info["k"] * slew_s - 1e-6 for t in before.values())  # held already
+        return
+    assert info["applied"] and info["holds"]
+    assert all(p.exposure_s >= info["k"] * slew_s - 0.5 for p in got.pointings)
+    assert got.probability >= (1 - EFFICIENCY_MAX_LOSS) * plan.probability - 1e-12
+    assert got.summary["total_exposure_s"] > plan.summary["total_exposure_s"]
+    assert info["probability_after"] == pytest.approx(got.probability)
