@@ -148,7 +148,7 @@ def _inside_dec(inputs):
     return (dec >= u.Quantity(tel.dec_min).to_value(u.deg)) & (dec <= u.Quantity(tel.dec_max).to_value(u.deg))
 
 
-def test_auto_block_ends_when_the_region_sets(shared_data):
+def test_auto_block_ends_when_the_region_sets(shared_data, tmp_path):
     """#24's region is up ~6 h a day at the VLA: no 7.5 h block keeps it up. The auto block ends
     when its last galaxy sets and says so: block length = requested - given back, the scans end
     inside it, and by astropy's AltAz no galaxy of the region is above the elevation limit from
@@ -163,6 +163,17 @@ def test_auto_block_ends_when_the_region_sets(shared_data):
 
     rows = dict(summary_rows(plan))
     assert "given back" in rows and "region is up only" in rows["given back"]
+    # the plan files keep it, and the plots draw the block as it ended
+    from piso import planview
+    from piso.plan import Plan
+
+    for ext in ("json", "ecsv"):
+        path = tmp_path / f"p.{ext}"
+        plan.write(path)
+        back = Plan.read(path)
+        assert back.summary["block_end"]["returned_s"] == pytest.approx(be["returned_s"])
+        t0, t1 = planview.block_edges(back)
+        assert (t1 - t0).to_value(u.s) == pytest.approx(s["budget_s"], abs=1e-3)
     assert max((Time(x.stop_utc) - sett.start).to_value(u.s) for x in plan.scans) <= s["budget_s"] + 1e-3
     assert abs((Time(s["block_end_utc"]) - sett.start).to_value(u.s) - s["budget_s"]) < 1e-3
     lim = u.Quantity(inputs.telescope.elevation_limit).to_value(u.deg)
