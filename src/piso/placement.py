@@ -215,11 +215,12 @@ class BeamSearch:
             order = np.argsort(rs.astype(np.int64) * (int(ts.max()) + 1) + ts.astype(np.int64), kind="stable")
             rs, ts, ps = rs[order], ts[order], ps[order]
             csum = np.cumsum(ps)
-            first = np.searchsorted(rs, rs, side="left")
+            starts = np.flatnonzero(np.r_[True, rs[1:] != rs[:-1]])  # runs of one row
+            first = np.repeat(starts, np.diff(np.r_[starts, rs.size]))
             P = csum - np.where(first > 0, csum[first - 1], 0.0) + P0[rs]
             s = self._objective(P, ts)
             best = np.full(R, -np.inf)
-            np.maximum.at(best, rs, s)
+            best[rs[starts]] = np.maximum.reduceat(s, starts)
             win = np.flatnonzero((s == best[rs]) & (s > score[rs]))
             who, k = np.unique(rs[win], return_index=True)  # the first (fastest) of equal scores
             score[who], thr[who] = best[who], ts[win[k]]
@@ -503,10 +504,11 @@ class BeamSearch:
         order = np.argsort(owner.astype(np.int64) * (int(t.max()) + 1) + t.astype(np.int64))  # ties: any order
         owner, t, pw = owner[order], t[order], pw[order]
         csum = np.cumsum(pw)
-        first = np.searchsorted(owner, owner, side="left")
+        starts = np.flatnonzero(np.r_[True, owner[1:] != owner[:-1]])  # runs of one candidate
+        first = np.repeat(starts, np.diff(np.r_[starts, owner.size]))
         P = csum - np.where(first > 0, csum[first - 1], 0.0)
         s = self._objective(P, np.maximum(self.tmin, t))
-        np.maximum.at(score, owner, s)
+        score[owner[starts]] = np.maximum.reduceat(s, starts)
         at_max = np.flatnonzero(s == score[owner])
         who, k = np.unique(owner[at_max], return_index=True)
         T[who] = np.maximum(self.tmin, t[at_max[k]])
