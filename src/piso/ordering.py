@@ -57,20 +57,24 @@ Algorithm (:func:`nnls_order`)
    of step 3 repairs the path from the pointings around the cuts, and the
    result is kept if it is shorter (with deadlines: only feasible kicks and
    moves). It stops after ``kicks`` kicks (default 100 per pointing), after as
-   many kicks without improvement as there are pointings, or when
-   ``max_seconds`` is spent. The random stream of a run depends only on its
-   starting path, so the result does not depend on the other restarts and is
-   reproducible when the time limit is not reached. The path with the fewest
-   dropped pointings, then the lowest cost, is returned.
+   many kicks without improvement as there are pointings, or when the call's
+   ``effort`` is spent. The random stream of a run depends only on its
+   starting path, so the result does not depend on the other restarts. The
+   path with the fewest dropped pointings, then the lowest cost, is returned.
 
-With up to ~20 pointings everything ends in milliseconds, far from the time
-limit (random 4-10 point sets: the optimum in all of 300, measured against
-:func:`best_path_exact`). With hundreds of pointings the iterated local search
-uses the whole ``max_seconds`` (default 1 s), the first restart taking most of
-it; on the shared real maps (100-360 pointings) and on 300 random points the
-path is then within ~1-1.5 % of LKH-3 (``benchmarks/bench_ordering.py``).
-Under a tight limit or on a loaded machine the result depends on the machine's
-speed.
+**Effort, not time**: steps 3 and 5 of all restarts together stop after
+``effort`` work units (default ``EFFORT_PER_POINT`` = 20 per pointing; a unit is
+one look for moves around a pointing, one kick or one feasibility check of the
+timeline), so the same inputs give the same order on any machine and under any
+load. ``max_seconds`` (default 10 s) is a wall-clock safety net that the default
+effort does not reach (a 360-pointing path with deadlines takes ~0.5 s on this
+project's machine). Pointings the nearest neighbour could not fit are inserted
+where they are cheapest with every place checked at once (:func:`_slack`).
+
+With up to ~20 pointings everything ends in milliseconds (random 4-10 point
+sets: the optimum in all of 300, measured against :func:`best_path_exact`); on
+the shared real maps the effort-bounded path is as short as the former
+1-second search gave (``benchmarks/results/end_to_end.md``, helper P's section).
 """
 
 from __future__ import annotations
@@ -83,8 +87,35 @@ import numpy as np
 __all__ = ["best_path_exact", "nnls_order", "path_cost", "timeline"]
 
 LOCAL_SEARCHES = ("2opt+oropt", "2opt", "oropt", "none")
+_LAST = None  # the _Meter of the last call (its work and whether the safety net stopped it)
 _KICK_LEN = 50  # longest segment moved by a kick
 _PATIENCE = 1  # kicks without improvement, per pointing, before the search stops
+
+
+EFFORT_PER_POINT = 20
+"""Default work of :func:`nnls_order` per pointing (see :class:`_Meter`)."""
+
+
+class _Meter:
+    """The effort of one :func:`nnls_order` call: work units spent, their limit, a wall-clock net.
+
+    A work unit is one look for moves around a pointing, one kick of the iterated local
+    search, or one feasibility check of a whole timeline; the search stops when ``limit``
+    units are spent, so the result depends only on the inputs. ``stop_at`` (a
+    ``perf_counter`` time) is a safety net only: with the default effort it is not reached.
+    """
+
+    def __init__(self, limit, stop_at):
+        self.work, self.limit, self.stop_at = 0, float(limit), float(stop_at)
+        self.timed_out = False
+
+    def spent(self):
+        if self.work >= self.limit:
+            return True
+        if _time.perf_counter() > self.stop_at:
+            self.timed_out = True
+            return True
+        return False
 
 
 def path_cost(cost, order):
@@ -350,27 +381,30 @@ class _Fast:
 
     def improve(self, a):
         """Apply the best feasible improving move around ``a``; the pointings touched, or None."""
+        self.meter.work += 1
         cands = self._candidates(a)
         if not cands:
             return None
         cands.sort(key=lambda m: m[0])
         for mv in cands[:6]:
             new, touched = self._build(mv)
+            if self.feasible is not None:
+                self.meter.work += 1
             if self.feasible is None or self.feasible(new):
                 self.set(new)
                 self.value += mv[0]
                 return touched
         return None
 
-    def descend(self, dirty, stop_at):
-        """Local search from the dirty pointings until none improves (or the time is up)."""
+    def descend(self, dirty):
+        """Local search from the dirty pointings until none improves (or the effort is spent)."""
         from collections import deque
 
         queue = deque(dict.fromkeys(dirty))
         inq = set(queue)
-        clock = _time.perf_counter
+        spent = self.meter.spent
         while queue:
-            if clock() > stop_at:
+            if spent():
                 return False
             a = queue.popleft()
             inq.discard(a)
@@ -382,7 +416,7 @@ class _Fast:
                         queue.append(x)
         return True
 
-    def ils(self, kicks, patience, max_len, rng, stop_at):
+    def ils(self, kicks, patience, max_len, rng):
         """Iterated local search: segment-swap (double-bridge) kicks, kept when the path gets shorter."""
         n = len(self.o)
         if n < 4:
@@ -390,8 +424,9 @@ class _Fast:
         best, best_value = list(self.o), self.value
         since = 0
         for _ in range(kicks):
-            if since >= patience or _time.perf_counter() > stop_at:
+            if since >= patience or self.meter.spent():
                 break
+            self.meter.work += 1
             o = best
             s = rng.randrange(1, n - 1)
             room = n - s
@@ -402,9 +437,11 @@ class _Fast:
             l2 = rng.randint(1, min(max_len, room - l1))
             m, e = s + l1, s + l1 + l2
             new = o[:s] + o[m:e] + o[s:m] + o[e:]
-            if self.feasible is not None and not self.feasible(new):
-                since += 1
-                continue
+            if self.feasible is not None:
+                self.meter.work += 1
+                if not self.feasible(new):
+                    since += 1
+                    continue
             C = self.C
             d = C[o[s - 1]][o[m]] + C[o[e - 1]][o[s]] - C[o[s - 1]][o[s]] - C[o[m - 1]][o[m]]
             if e < n:
@@ -412,7 +449,7 @@ class _Fast:
             self.set(new)
             self.value = best_value + d
             dirty = [o[s - 1], o[s], o[m - 1], o[m], o[e - 1]] + ([o[e]] if e < n else [])
-            self.descend(dirty, stop_at)
+            self.descend(dirty)
             if self.value < best_value - self.eps:
                 best, best_value, since = list(self.o), self.value, 0
             else:
@@ -421,12 +458,36 @@ class _Fast:
         self.value = best_value
 
 
+def _slack(order, tc, dur, rel, dl, t0):
+    """Finish times of ``order`` and the delay each scan's start can take, the rest staying in time.
+
+    ``slack[j] = min(dl[j] - finish[j], wait[j + 1] + slack[j + 1])``: a delay of scan
+    ``j`` is absorbed by the wait before the next scan (it starts at its release).
+    """
+    f = timeline(order, tc, dur, rel, t0)
+    m = order.size
+    wait = np.zeros(m)
+    if m > 1:
+        wait[1:] = (f[1:] - dur[order[1:]]) - (f[:-1] + tc[order[:-1], order[1:]])
+    room = dl[order] - f
+    slack = room.copy()
+    for j in range(m - 2, -1, -1):
+        slack[j] = min(room[j], wait[j + 1] + slack[j + 1])
+    return f, slack
+
+
 def _insert_dropped(order, dropped, cost, tc, dur, rel, dl, t0, deadline_at):
-    """Cheapest feasible insertion of each dropped pointing (earliest deadline first)."""
+    """Cheapest feasible insertion of each dropped pointing (earliest deadline first).
+
+    Every place is checked at once with the slack of the path (:func:`_slack`): the
+    inserted scan must end by its deadline and delay the next scan's start by no more
+    than that scan's slack.
+    """
     order = np.asarray(order, dtype=np.intp)
     still = []
+    rel_ = np.full(tc.shape[0], -np.inf) if rel is None else rel
     for k in sorted(dropped, key=lambda k: dl[k]):
-        if _time.perf_counter() > deadline_at:
+        if _time.perf_counter() > deadline_at:  # safety net only
             still.append(k)
             continue
         n = order.size
@@ -434,21 +495,24 @@ def _insert_dropped(order, dropped, cost, tc, dur, rel, dl, t0, deadline_at):
         p = np.arange(n)
         nxt = order[np.minimum(p + 1, n - 1)]
         add = cost[order, k] + np.where(p < n - 1, cost[k, nxt] - cost[order, nxt], 0.0)
-        placed = False
-        for q in np.argsort(add, kind="stable"):
-            cand = np.concatenate([order[:q + 1], [k], order[q + 1:]])
-            f = timeline(cand, tc, dur, rel, t0)
-            if np.all(f <= dl[cand] + 1e-9):
-                order, placed = cand, True
-                break
-        if not placed:
+        f, slack = _slack(order, tc, dur, rel_, dl, t0)
+        fk = np.maximum(f + tc[order, k], rel_[k]) + dur[k]
+        ok = fk <= dl[k] + 1e-9
+        if n > 1:  # the next scan's start may move by at most its slack
+            b_next = f[1:] - dur[order[1:]]
+            new_b = np.maximum(fk[:-1] + tc[k, order[1:]], rel_[order[1:]])
+            ok[:-1] &= new_b - b_next <= slack[1:] + 1e-9
+        if not ok.any():
             still.append(k)
+            continue
+        q = next(int(q) for q in np.argsort(add, kind="stable") if ok[q])
+        order = np.concatenate([order[:q + 1], [k], order[q + 1:]])
     return order, still
 
 
 def nnls_order(cost, start=None, *, deadline=None, duration=None, time_cost=None, t0=0.0,
-               release=None, urgency_s=None, local_search="2opt+oropt", n_starts=4, max_seconds=1.0,
-               kicks=None, neighbours=10):
+               release=None, urgency_s=None, local_search="2opt+oropt", n_starts=4, max_seconds=10.0,
+               kicks=None, neighbours=10, effort=None):
     """Order pointings on an open path: nearest neighbour, then local search.
 
     See the module docstring for the exact rules.
@@ -480,12 +544,19 @@ def nnls_order(cost, start=None, *, deadline=None, duration=None, time_cost=None
     n_starts : int
         Nearest-neighbour restarts (step 4); 1 for the plain NN (+ local search).
     max_seconds : float
-        Wall-clock limit of the whole call (the local search stops there).
+        Wall-clock safety net of the whole call (the local search stops there; a
+        search that stops on it depends on the machine's speed, which ``effort``
+        avoids: with the default effort it is not reached).
     kicks : int, optional
         Kicks of the iterated local search per restart (step 5); default 100
         per pointing; 0 for none (NN + local search only).
     neighbours : int
         Near pointings looked at per pointing by the local search.
+    effort : float, optional
+        Work units of the local and iterated local search for the whole call (a look
+        for moves around a pointing, a kick, a feasibility check; see :class:`_Meter`);
+        default ``EFFORT_PER_POINT`` per pointing. The search stops when it is spent,
+        so the same inputs give the same order on any machine.
 
     Returns
     -------
@@ -504,6 +575,8 @@ def nnls_order(cost, start=None, *, deadline=None, duration=None, time_cost=None
     t_begin = _time.perf_counter()
     deadline_at = t_begin + float(max_seconds)
     c = np.asarray(cost, float)
+    global _LAST
+    _LAST = meter = _Meter(EFFORT_PER_POINT * c.shape[0] if effort is None else effort, deadline_at)
     if c.ndim != 2 or c.shape[0] != c.shape[1]:
         raise ValueError("nnls_order: cost must be a square matrix")
     n = c.shape[0]
@@ -559,7 +632,7 @@ def nnls_order(cost, start=None, *, deadline=None, duration=None, time_cost=None
     runs = []
     for second in seconds:
         order, dropped, fast = _nn_ls(c, start, second, timed, tc, dur, rel, dl, t0, urgency_s,
-                                      local_search, deadline_at, neighbours)
+                                      local_search, deadline_at, neighbours, meter)
         runs.append([(len(dropped), path_cost(c, order)), order, dropped, fast])
     done = set()
     for run in sorted(runs, key=lambda r: r[0]):
@@ -573,7 +646,7 @@ def nnls_order(cost, start=None, *, deadline=None, duration=None, time_cost=None
         if n_kicks > 0 and m >= 4:
             # the kicks' random stream depends only on the path, so a run is reproducible
             fast.ils(n_kicks, patience=max(12, _PATIENCE * m), max_len=max(1, min(_KICK_LEN, m // 3)),
-                     rng=_random.Random(hash(key)), stop_at=deadline_at)
+                     rng=_random.Random(hash(key)))
             run[1] = np.asarray(fast.o, dtype=np.intp)
             run[0] = (len(run[2]), path_cost(c, run[1]))
     best = min(runs, key=lambda r: r[0])[:3]
@@ -582,7 +655,7 @@ def nnls_order(cost, start=None, *, deadline=None, duration=None, time_cost=None
 
 
 def _nn_ls(c, start, second, timed, tc, dur, rel, dl, t0, urgency_s, local_search, deadline_at,
-           neighbours=10):
+           neighbours=10, meter=None):
     """Nearest neighbour from ``start`` (optionally forced through ``second``), then local search."""
     n = c.shape[0]
     order = [start]
@@ -656,7 +729,8 @@ def _nn_ls(c, start, second, timed, tc, dur, rel, dl, t0, urgency_s, local_searc
                 return bool(np.all(timeline(oo, tc, dur, rel, t0) <= dl[oo] + 1e-9))
         fast = _Fast(order, c, near, feasible, eps, use2="2opt" in local_search,
                      use_or="oropt" in local_search)
+        fast.meter = _Meter(np.inf, deadline_at) if meter is None else meter
         fast.value = fast.cost()
-        fast.descend(fast.o, deadline_at)
+        fast.descend(fast.o)
         return np.asarray(fast.o, dtype=np.intp), dropped, fast
     return order, dropped, None

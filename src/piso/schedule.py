@@ -101,8 +101,10 @@ class ScheduleSettings:
     """Allow waiting (idle, reported) for a pointing that rises later in the
     block. If False, pointings not up at the start are left out."""
 
-    max_seconds: float = 1.0
-    """Time limit of the ordering (see :func:`piso.ordering.nnls_order`)."""
+    max_seconds: float = 10.0
+    """Wall-clock safety net of the ordering of a block (see :func:`piso.ordering.nnls_order`:
+    its effort is a number of work units per pointing, so the order does not depend on the
+    machine's speed; this limit is not reached with the default effort)."""
 
     calibrators: object = None
     """A :class:`piso.calibrators.CalibratorSettings` to put flux/bandpass and
