@@ -249,7 +249,8 @@ def calibrator_timeline(units, idx, tel, model, antenna, start, budget, settings
             k = deferred.pop(0)
         else:
             k = queue.pop(0)
-            if queue and up_at(k) > W.t + DEFER_S:
+            # deferred while other work can go first (the queue, or a deferred one that rises sooner)
+            if (queue or up_at(deferred[0]) < up_at(k) if deferred else queue) and up_at(k) > W.t + DEFER_S:
                 deferred.append(k)
                 deferred.sort(key=up_at)
                 continue
@@ -271,6 +272,7 @@ def calibrator_timeline(units, idx, tel, model, antenna, start, budget, settings
                 reasons.append(TOO_LONG if f.reason == "cycle" else f.reason)
         # B: close the open sub-block, open one with calibrator c, then the target
         if not done:
+            best = None
             for c in options:
                 if c < 0 or (open_cal == c and pending == 0):
                     continue  # the same as A
@@ -285,11 +287,19 @@ def calibrator_timeline(units, idx, tel, model, antenna, start, budget, settings
                 except _Fail as f:
                     reasons.append(TOO_LONG if f.reason == "cycle" else f.reason)
                     continue
+                begin = got[len(pre)]["begin"]
+                if best is None or begin < best[0] - 1e-6:
+                    best = (begin, c, got, pre)
+                if sum(g["wait"] for g in got[:len(pre) + 1]) <= 1e-6:
+                    break  # no wait: the first calibrator that works is taken
+                # a wait (the target or this calibrator rises later): the option that starts
+                # the target soonest is taken (e.g. another calibrator of it already up)
+            if best is not None:
+                _, c, got, pre = best
                 W.commit(got[:len(pre)], scans)
                 W.commit(got[len(pre):len(pre) + 1], scans, phase_cal=P0 + c)
                 open_cal, pending, last_stop = c, 1, got[len(pre) - 1]["stop"]
                 done = True
-                break
         if not done:
             real = [r for r in reasons if r != CAL_DOWN]
             reason = real[-1] if real else (CAL_DOWN if reasons else NO_CAL)
