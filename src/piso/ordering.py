@@ -63,7 +63,7 @@ Algorithm (:func:`nnls_order`)
    path with the fewest dropped pointings, then the lowest cost, is returned.
 
 **Effort, not time**: steps 3 and 5 of all restarts together stop after
-``effort`` work units (default ``EFFORT_PER_POINT`` = 20 per pointing; a unit is
+``effort`` work units (default ``EFFORT_PER_POINT`` = 10 per pointing; a unit is
 one look for moves around a pointing, one kick or one feasibility check of the
 timeline), so the same inputs give the same order on any machine and under any
 load. ``max_seconds`` (default 10 s) is a wall-clock safety net that the default
@@ -92,7 +92,7 @@ _KICK_LEN = 50  # longest segment moved by a kick
 _PATIENCE = 1  # kicks without improvement, per pointing, before the search stops
 
 
-EFFORT_PER_POINT = 20
+EFFORT_PER_POINT = 10
 """Default work of :func:`nnls_order` per pointing (see :class:`_Meter`)."""
 
 
