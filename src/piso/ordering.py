@@ -62,8 +62,8 @@ Algorithm (:func:`nnls_order`)
    starting path, so the result does not depend on the other restarts. The
    path with the fewest dropped pointings, then the lowest cost, is returned.
 
-**Effort, not time**: steps 3 and 5 of all restarts together stop after
-``effort`` work units (default ``EFFORT_PER_POINT`` = 10 per pointing; a unit is
+**Effort, not time**: the local search of step 3 runs to its local optimum; the
+iterated local search of step 5 (all restarts together) stops after ``effort`` work units (default ``EFFORT_PER_POINT`` = 10 per pointing; a unit is
 one look for moves around a pointing, one kick or one feasibility check of the
 timeline), so the same inputs give the same order on any machine and under any
 load. ``max_seconds`` (default 10 s) is a wall-clock safety net that the default
@@ -729,8 +729,11 @@ def _nn_ls(c, start, second, timed, tc, dur, rel, dl, t0, urgency_s, local_searc
                 return bool(np.all(timeline(oo, tc, dur, rel, t0) <= dl[oo] + 1e-9))
         fast = _Fast(order, c, near, feasible, eps, use2="2opt" in local_search,
                      use_or="oropt" in local_search)
-        fast.meter = _Meter(np.inf, deadline_at) if meter is None else meter
+        # the first descent ends at a local optimum by itself (the safety net aside); the
+        # effort bounds the iterated local search that follows
+        fast.meter = _Meter(np.inf, deadline_at)
         fast.value = fast.cost()
         fast.descend(fast.o)
+        fast.meter = _Meter(np.inf, deadline_at) if meter is None else meter
         return np.asarray(fast.o, dtype=np.intp), dropped, fast
     return order, dropped, None
