@@ -45,12 +45,32 @@ BUDGET = "budget spent"
 NOT_UP = "unobservable: not up at start"
 
 
+_SKY_MEMO = {}
+"""Apparent hour angle at the start and declination of each position, per telescope and block start."""
+
+
 class Sky:
     """Fast az/el of a set of positions: hour angle at the start + sidereal rate."""
 
     def __init__(self, tel, ra, dec, start):
         self.lat = tel.location.lat.deg
-        self.ha0, self.dec = hour_angle(tel, ra, dec, start)
+        ra, dec = np.ravel(np.asarray(ra, float)), np.ravel(np.asarray(dec, float))
+        # a plan times the same sources at the same start many times (cut rounds, calibrator
+        # walks, re-plan rounds): their apparent positions are computed once per block start
+        key = (tel.name, repr(tel.location), float(start.jd1), float(start.jd2))
+        memo = _SKY_MEMO.get(key)
+        if memo is None:
+            if len(_SKY_MEMO) >= 4:
+                _SKY_MEMO.pop(next(iter(_SKY_MEMO)))
+            memo = _SKY_MEMO[key] = {}
+        pairs = list(zip(ra.tolist(), dec.tolist()))
+        miss = [i for i, p in enumerate(pairs) if p not in memo]
+        if miss:
+            ha, d = hour_angle(tel, ra[miss], dec[miss], start)
+            for i, h, dd in zip(miss, np.ravel(ha).tolist(), np.ravel(d).tolist()):
+                memo[pairs[i]] = (h, dd)
+        got = np.array([memo[p] for p in pairs], float).reshape(-1, 2)
+        self.ha0, self.dec = got[:, 0].copy(), got[:, 1].copy()
         self._keys = None
 
     def key(self, k):
