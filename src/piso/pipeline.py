@@ -485,6 +485,12 @@ def resolve_start(text, inputs, *, now=None):
         raise PisoError(f"--start: cannot read {text!r} as a time (e.g. 2026-12-14T03:00 UTC, now, auto)") from None
 
 
+REPLAN_MIN_GAIN = 0.005
+"""A re-plan round that gains less than this share of probability over the best before it ..."""
+REPLAN_MIN_STEP = 0.02
+"""... and whose next budget moves by less than this share of the block ends the rounds."""
+
+
 def observe(inputs: Inputs, method, settings, *, iterations=4, spare_time="deepen") -> Plan:
     """Plan and schedule one block: only observable galaxies, overheads inside the budget.
 
@@ -496,8 +502,10 @@ def observe(inputs: Inputs, method, settings, *, iterations=4, spare_time="deepe
     last schedule (slews, waits, calibrators, set-up; never less than it spent on
     targets), or, when everything fitted and the block waited or ended early, with a
     larger budget (x1.5, at most half-way to the smallest budget that had to cut), at
-    most ``iterations`` times while that covers more probability; every round is
-    reported in ``summary["replan_iterations"]``. Time the block still has spare then goes
+    most ``iterations`` times while that covers more probability, and not after a round
+    that gained less than ``REPLAN_MIN_GAIN`` when the next budget would move by less than
+    ``REPLAN_MIN_STEP`` of the block; every round is reported in
+    ``summary["replan_iterations"]``, the last with why the rounds stopped (``stop``). Time the block still has spare then goes
     to the pointings worth most as longer exposures (``spare_time="deepen"``, see
     :mod:`piso.observing.fill`; ``"none"``: kept free), reported in ``summary["spare_time"]``.
     """
@@ -530,7 +538,10 @@ def observe(inputs: Inputs, method, settings, *, iterations=4, spare_time="deepe
                        "n_cut": len(s.get("left_out_pointings", [])),
                        "exposure_s": float(s.get("total_exposure_s", 0.0)), "idle_s": float(s.get("idle_s", 0.0))})
         if best is not None and s["probability"] <= best.summary["probability"]:
+            rounds[-1]["stop"] = "no better than the best round"
             break  # this round did no better: the best stands
+        gain = s["probability"] / best.summary["probability"] - 1.0 if best is not None and \
+            best.summary["probability"] > 0 else np.inf
         best = sched
         if cut:
             cut_at = min(cut_at, budget)
@@ -546,10 +557,18 @@ def observe(inputs: Inputs, method, settings, *, iterations=4, spare_time="deepe
             # selection (a larger one, at most half-way to the budget that had to cut)
             new_budget = float(np.floor(min(1.5 * budget, 0.5 * (budget + cut_at))))
         else:
+            rounds[-1]["stop"] = "everything fitted, no time to give back"
             break
         if abs(new_budget - budget) < inputs.exposure.minimum_s or new_budget < inputs.exposure.minimum_s:
+            rounds[-1]["stop"] = "the next budget is the same"
+            break
+        if gain < REPLAN_MIN_GAIN and abs(new_budget - budget) < REPLAN_MIN_STEP * block:
+            # converged: this round gained little and the next would move the budget little
+            rounds[-1]["stop"] = "converged"
             break
         budget = new_budget
+    else:
+        rounds[-1]["stop"] = "most rounds"
     s = best.summary
     s["unobservable_galaxies"] = unobservable
     s["replan_iterations"] = rounds
