@@ -250,7 +250,8 @@ def calibrator_timeline(units, idx, tel, model, antenna, start, budget, settings
         else:
             k = queue.pop(0)
             # deferred while other work can go first (the queue, or a deferred one that rises sooner)
-            if (queue or up_at(deferred[0]) < up_at(k) if deferred else queue) and up_at(k) > W.t + DEFER_S:
+            sooner = bool(queue) or (bool(deferred) and up_at(deferred[0]) < up_at(k))
+            if sooner and up_at(k) > W.t + DEFER_S:
                 deferred.append(k)
                 deferred.sort(key=up_at)
                 continue
