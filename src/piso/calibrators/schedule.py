@@ -34,8 +34,10 @@ With :attr:`piso.schedule.ScheduleSettings.calibrators` set, a block is::
   each in its own sub-block; the parts are kept or dropped together, the probability and
   galaxies are carried by the last part.
 * **Rising targets**: a target that rises (or whose calibrators rise) more than
-  ``DEFER_S`` later is taken after the targets up before it; when it is next, the antenna
-  waits and the opening calibrator scan is held until just before the target rises.
+  ``DEFER_S`` later is taken after the targets up before it (the last one queued too, when
+  a deferred one rises sooner); the deferred go in the order they rise. When it is next, the
+  antenna waits and the opening calibrator scan is held until just before the target rises;
+  of its calibrators, the one that starts the target soonest opens the sub-block.
 * **First group**: the group holding the earliest-setting target of those that can start
   first goes first, and each group starts with its earliest-setting target.
 """
