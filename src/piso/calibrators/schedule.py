@@ -34,8 +34,10 @@ With :attr:`piso.schedule.ScheduleSettings.calibrators` set, a block is::
   each in its own sub-block; the parts are kept or dropped together, the probability and
   galaxies are carried by the last part.
 * **Rising targets**: a target that rises (or whose calibrators rise) more than
-  ``DEFER_S`` later is taken after the targets up before it; when it is next, the antenna
-  waits and the opening calibrator scan is held until just before the target rises.
+  ``DEFER_S`` later is taken after the targets up before it (the last one queued too, when
+  a deferred one rises sooner); the deferred go in the order they rise. When it is next, the
+  antenna waits and the opening calibrator scan is held until just before the target rises;
+  of its calibrators, the one that starts the target soonest opens the sub-block.
 * **First group**: the group holding the earliest-setting target of those that can start
   first goes first, and each group starts with its earliest-setting target.
 """
@@ -249,7 +251,9 @@ def calibrator_timeline(units, idx, tel, model, antenna, start, budget, settings
             k = deferred.pop(0)
         else:
             k = queue.pop(0)
-            if queue and up_at(k) > W.t + DEFER_S:
+            # deferred while other work can go first (the queue, or a deferred one that rises sooner)
+            sooner = bool(queue) or (bool(deferred) and up_at(deferred[0]) < up_at(k))
+            if sooner and up_at(k) > W.t + DEFER_S:
                 deferred.append(k)
                 deferred.sort(key=up_at)
                 continue
@@ -271,6 +275,7 @@ def calibrator_timeline(units, idx, tel, model, antenna, start, budget, settings
                 reasons.append(TOO_LONG if f.reason == "cycle" else f.reason)
         # B: close the open sub-block, open one with calibrator c, then the target
         if not done:
+            best = None
             for c in options:
                 if c < 0 or (open_cal == c and pending == 0):
                     continue  # the same as A
@@ -285,11 +290,19 @@ def calibrator_timeline(units, idx, tel, model, antenna, start, budget, settings
                 except _Fail as f:
                     reasons.append(TOO_LONG if f.reason == "cycle" else f.reason)
                     continue
+                begin = got[len(pre)]["begin"]
+                if best is None or begin < best[0] - 1e-6:
+                    best = (begin, c, got, pre)
+                if sum(g["wait"] for g in got[:len(pre) + 1]) <= 1e-6:
+                    break  # no wait: the first calibrator that works is taken
+                # a wait (the target or this calibrator rises later): the option that starts
+                # the target soonest is taken (e.g. another calibrator of it already up)
+            if best is not None:
+                _, c, got, pre = best
                 W.commit(got[:len(pre)], scans)
                 W.commit(got[len(pre):len(pre) + 1], scans, phase_cal=P0 + c)
                 open_cal, pending, last_stop = c, 1, got[len(pre) - 1]["stop"]
                 done = True
-                break
         if not done:
             real = [r for r in reasons if r != CAL_DOWN]
             reason = real[-1] if real else (CAL_DOWN if reasons else NO_CAL)
