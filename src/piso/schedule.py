@@ -15,8 +15,11 @@ of :mod:`piso.observing`:
 4. **cut** (:mod:`piso.observing.cut`): a pointing is *whole* or absent -- a pointing
    with a part left out is dropped with all its parts; when the block overruns, the
    pointings of least probability per second of block they use (exposure, slews, waits,
-   calibrator visits they cause) are dropped, and the block is ordered and timed again.
-   The iterations are reported in the summary (``cut_iterations``).
+   calibrator visits they cause) are dropped, and the block is timed again; then the
+   freed time goes back to the pointings cut, best value first, where they fit whole
+   (re-timed in order, so the earliest-setting pointing still leads), and the cut is
+   never worse than cutting the tail of the same order. The iterations are reported in
+   the summary (``cut_iterations``: ``dropped_by_value``, ``filled``, ``tail_floor``).
 
 Budget
 ------
@@ -36,7 +39,7 @@ from astropy.time import Time, TimeDelta
 
 from .errors import PisoError
 from .units import value_in
-from .observing.cut import value_cut
+from .observing.cut import give_back, insert_cheapest, tail_prefix, value_cut
 from .observing.timeline import BUDGET, NOT_UP, SETS, Antenna, Sky, iso, make_scans, time_scan, wrap_delta
 from .ordering import nnls_order
 from .plan import Plan
@@ -232,10 +235,10 @@ def schedule_plan(plan, telescope, settings, *, budget_s, keep_order=False) -> P
     sky = Sky(tel, ra, dec, start) if n else None
     ctx = dict(tel=tel, model=model, antenna=antenna, start=start, budget=budget, settings=settings,
                calset=calset, band=band, units=units, owner=owner, ra=ra, dec=dec, exp=exp,
-               release=release, set_s=set_s, cur0=cur0, ranked=ranked, sky=sky)
+               release=release, set_s=set_s, cur0=cur0, ranked=ranked, sky=sky, pointings=pointings)
     iterations = []
     raw, cal_info, ordering, seq = [], None, "rank" if ranked else "nnls", None
-    measured = False
+    measured, tail = False, None
     for it in range(MAX_CUTS + 1):
         idx = np.array([k for k in range(n) if int(owner[k]) not in dropped], dtype=np.intp)
         max_s = settings.max_seconds
@@ -253,18 +256,7 @@ def schedule_plan(plan, telescope, settings, *, budget_s, keep_order=False) -> P
         iterations.append({"n_pointings": len(whole), "n_left": len(incomplete), "left": reasons,
                            "block_end_s": float(raw[-1]["stop"]) if raw else 0.0})
         if not incomplete:
-            # the pointings cut by value come back as fillers, after the ordered ones, where
-            # they fit whole (the scans before them are timed as they were)
-            fill = [k for k in range(n) if dropped.get(int(owner[k])) == BUDGET and units[k]["n_parts"] == 1]
-            if fill and iterations[-1]["block_end_s"] < budget - 60.0:
-                fill.sort(key=lambda k: -pointings[int(owner[k])].probability / max(exp[k], 1.0))
-                raw2, _, info2, _, _ = _one_block(ctx, idx, max_s, np.array(fill, dtype=np.intp), seq=seq)
-                back = _whole(raw2, owner, units, n) - whole
-                if back and {int(owner[s["k"]]) for s in raw2 if s["k"] < n} - whole <= back:
-                    raw, cal_info = raw2, info2
-                    for pi in back:
-                        del dropped[pi]
-                    iterations[-1]["filled"] = [pointings[pi].name for pi in sorted(back)]
+            raw, cal_info, seq = _give_back(ctx, raw, cal_info, seq, dropped, iterations[-1], tail, max_s)
             break
         budget_left = [pi for pi in incomplete if partial.get(pi, BUDGET) == BUDGET]
         for pi in incomplete:  # left out for a reason of their own (sets, no calibrator...)
@@ -275,7 +267,10 @@ def schedule_plan(plan, telescope, settings, *, budget_s, keep_order=False) -> P
             measured = True
             big = dict(ctx, budget=budget + 2 * float(exp.sum()) + 4 * 3600.0)
             idx2 = np.array([k for k in range(n) if int(owner[k]) not in dropped], dtype=np.intp)
-            raw_b, _, info_b, _, _ = _one_block(big, idx2, max_s, seq=seq)
+            # ordered afresh without the budget's deadlines: the order whose tail a cut by
+            # position would keep; the block is re-timed in it, less what the cut drops
+            raw_b, _, info_b, _, seq_b = _one_block(big, idx2, max_s)
+            tail, seq = (raw_b, units + (info_b["units"] if info_b else []), seq_b), seq_b
             cut = value_cut(raw_b, owner, units + (info_b["units"] if info_b else []), n, pointings,
                             [pi for pi in range(len(pointings)) if pi not in dropped], budget_left, budget,
                             settings.slew_in_budget)
@@ -291,6 +286,58 @@ def schedule_plan(plan, telescope, settings, *, budget_s, keep_order=False) -> P
             raw = [s for s in raw if s["k"] >= n or int(owner[s["k"]]) not in dropped]
             raw = _drop_orphan_calibrators(raw, n)
     return _result(plan, ctx, raw, cal_info, ordering, dropped, iterations)
+
+
+def _give_back(ctx, raw, cal_info, seq, dropped, note, tail, max_s):
+    """The block that fits: no worse than the tail of its own order, then the freed time given
+    back to the pointings cut for the budget (:mod:`piso.observing.cut`); ``dropped`` and the
+    iteration record ``note`` are updated."""
+    units, owner, pointings, budget = ctx["units"], ctx["owner"], ctx["pointings"], ctx["budget"]
+    n = len(units)
+
+    def retime(order):
+        got, left, info, _, used = _one_block(ctx, np.array(sorted(order), dtype=np.intp), max_s, seq=order)
+        want = {int(owner[k]) for k in order}
+        return (got, info, list(used)), not left and _whole(got, owner, units, n) == want
+
+    def room(block):
+        got = block[0]
+        if ctx["settings"].slew_in_budget:
+            return budget - (float(got[-1]["stop"]) if got else 0.0)
+        return budget - sum((x["stop"] - x["begin"]) + x["wait"] + float(x.get("overhead", 0.0)) for x in got)
+
+    whole = _whole(raw, owner, units, n)
+    if tail is not None:
+        keep = tail_prefix(tail[0], owner, tail[1], n, budget, ctx["settings"].slew_in_budget)
+        if sum(pointings[pi].probability for pi in keep) > sum(pointings[pi].probability for pi in whole) + 1e-15:
+            block, ok = retime([k for k in tail[2] if int(owner[k]) in keep])
+            if ok:
+                raw, cal_info, seq = block
+                for pi in whole - keep:
+                    dropped[pi] = BUDGET
+                for pi in keep:
+                    dropped.pop(pi, None)
+                whole = keep
+                note["tail_floor"] = True
+    out = [pi for pi, r in dropped.items() if r == BUDGET]
+    if out and seq is not None:
+        pos = np.array([x["ra_deg"] for x in units]), np.array([x["dec_deg"] for x in units])
+        seq0 = [k for k in seq if int(owner[k]) in whole]
+        place = (lambda q, ks: list(q) + list(ks)) if ctx["ranked"] else (lambda q, ks: insert_cheapest(q, ks, *pos))
+
+        def fill(order, ks):
+            got, _, _, _, _ = _one_block(ctx, np.array(sorted(order), dtype=np.intp), max_s,
+                                         np.array(ks, dtype=np.intp), seq=order)
+            placed = {int(owner[x["k"]]) for x in got if x["k"] < n}
+            return sorted((_whole(got, owner, units, n) & placed) - {int(owner[k]) for k in order})
+
+        _, block, back = give_back(seq0, (raw, cal_info, seq), out, pointings, owner, retime, room, place, fill)
+        if back:
+            raw, cal_info, seq = block
+            for pi in back:
+                del dropped[pi]
+            note["filled"] = [pointings[pi].name for pi in sorted(back)]
+    return raw, cal_info, seq
 
 
 def _whole(raw, owner, units, n):

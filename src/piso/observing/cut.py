@@ -11,13 +11,24 @@ ones. The set-up and the flux/bandpass scans are fixed costs of the block.
 :func:`value_cut` keeps the pointings in decreasing order of probability per second of
 block cost while their costs fit in the budget left after the fixed costs, and drops the
 rest; the caller orders and times the block again and repeats until nothing is left out.
+
+Then the freed time goes back (:func:`give_back`): the pointings cut, best value per second
+first, are put back into the order at their cheapest place (great-circle detour) and the
+block re-timed; one is kept back when the block still fits with every pointing whole. So a
+pointing stays out only if it is worth less per second than those kept or does not fit.
+
+The cut is never worse than cutting the tail of its own order: :func:`tail_prefix` gives the
+whole pointings of the longest prefix of the block timed without end that fits; when those
+hold more probability than the value cut kept (rare: the costs are measured on the block
+without end, and re-timing a thinned order can cost more), the caller re-times them in that
+order and gives the freed time back from there.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["block_costs", "value_cut"]
+__all__ = ["block_costs", "give_back", "insert_cheapest", "tail_prefix", "value_cut"]
 
 
 def block_costs(raw, owner, units, n, slew_in_budget=True):
@@ -99,3 +110,112 @@ def value_cut(raw, owner, units, n, pointings, candidates, left_budget, budget, 
     if not drop:  # estimates too optimistic: drop the least valuable of those left out
         drop = [min(left_budget, key=lambda pi: (pointings[pi].probability / max(est[pi], 1e-9), -pi))]
     return sorted(drop)
+
+
+def tail_prefix(raw, owner, units, n, budget, slew_in_budget=True):
+    """Pointings whole in the longest prefix of ``raw`` (timed without end) that fits ``budget``.
+
+    With calibrators the prefix ends with a phase-calibrator scan (every kept target lies
+    between two visits) or with the last target scan of the block. Without slews in the
+    budget, the budget counts exposures, waits and set-up only.
+    """
+    last, used = -1, 0.0
+    has_cal = any(s["k"] >= n for s in raw)
+    later_target = np.zeros(len(raw) + 1, bool)
+    for j in range(len(raw) - 1, -1, -1):
+        later_target[j] = later_target[j + 1] or raw[j]["k"] < n
+    for j, s in enumerate(raw):
+        used += (s["stop"] - s["begin"]) + s["wait"] + float(s.get("overhead", 0.0))
+        if (s["stop"] if slew_in_budget else used) > budget + 1e-6:
+            break
+        k = s["k"]
+        if not has_cal or (k >= n and units[k].get("kind", "phase") == "phase") or not later_target[j + 1]:
+            last = j
+    seen = {}
+    for s in raw[:last + 1]:
+        if s["k"] < n:
+            pi = int(owner[s["k"]])
+            seen[pi] = seen.get(pi, 0) + 1
+    return {pi for pi, c in seen.items() if c == units[int(np.flatnonzero(owner == pi)[0])]["n_parts"]}
+
+
+def insert_cheapest(seq, ks, ra, dec):
+    """``seq`` (unit indices) with the units ``ks`` put in together where they add the least
+    great-circle path (between two units, or at the end)."""
+    seq = list(seq)
+    if not seq:
+        return list(ks)
+    from ..slew import great_circle_deg
+
+    s = np.asarray(seq)
+    x = int(ks[0])
+    d_in = great_circle_deg(ra[s], dec[s], ra[x], dec[x])
+    hop = great_circle_deg(ra[s[:-1]], dec[s[:-1]], ra[s[1:]], dec[s[1:]])
+    detour = np.append(d_in[:-1] + d_in[1:] - hop, d_in[-1])  # after position j
+    j = int(np.argmin(detour)) + 1
+    return seq[:j] + [int(k) for k in ks] + seq[j:]
+
+
+def give_back(seq, block, out, pointings, owner, retime, room, insert, fill=None, max_trials=24):
+    """Put pointings cut for the budget back into the block where they now fit.
+
+    Parameters
+    ----------
+    seq : list of int
+        Target units of the block, in its order.
+    block : object
+        That block, timed (whatever ``retime`` returns).
+    out : list of int
+        Pointing indices cut for the budget.
+    pointings : list of `~piso.plan.Pointing`
+    owner : array of int
+        Pointing index of each target unit.
+    retime : callable
+        ``retime(seq) -> (block, ok)``: the block timed in that order, and whether it fits
+        with every pointing whole.
+    room : callable
+        ``room(block) -> s``: budget left after a timed block (a pointing longer than that
+        is not tried).
+    insert : callable
+        ``insert(seq, units) -> seq``: where a pointing's units go (:func:`insert_cheapest`).
+    fill : callable, optional
+        ``fill(seq, units) -> pointings``: the block timed with ``units`` (best first) after
+        ``seq`` wherever they fit, and the pointings that fit whole; tried first, all at
+        once; those are then placed with ``insert`` and the block re-timed in order.
+    max_trials : int
+        Most re-timings tried.
+
+    Returns
+    -------
+    (seq, block, back)
+        The order, the timed block and the pointings put back, best value per second first.
+    """
+    best = sorted(out, key=lambda pi: (-pointings[pi].probability / max(pointings[pi].exposure_s, 1.0), pi))
+    back, trials, left = [], 0, room(block)
+    if fill is not None and best:
+        fits = fill(seq, [int(k) for pi in best for k in np.flatnonzero(owner == pi)])
+        cand = seq
+        for pi in [pi for pi in best if pi in set(fits)]:
+            cand = insert(cand, [int(k) for k in np.flatnonzero(owner == pi)])
+        trials += 1
+        for cand in ([cand, list(seq) + [int(k) for pi in best if pi in set(fits) for k in np.flatnonzero(owner == pi)]]
+                     if fits else []):
+            got, ok = retime(cand)
+            trials += 1
+            if ok:
+                seq, block, left = cand, got, room(got)
+                back += [pi for pi in best if pi in set(fits)]
+                break
+        best = [pi for pi in best if pi not in set(back)]
+    for pi in best:
+        if trials >= max_trials:
+            break
+        if pointings[pi].exposure_s > left + 1e-6:
+            continue
+        trials += 1
+        cand = insert(seq, [int(k) for k in np.flatnonzero(owner == pi)])
+        got, ok = retime(cand)
+        if ok:
+            seq, block, left = cand, got, room(got)
+            back.append(pi)
+    return seq, block, back

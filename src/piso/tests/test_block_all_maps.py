@@ -69,13 +69,6 @@ NOT_MONOTONIC.update({
         "S230522abayestar.multiorder.fits": "P 2.4e-5 / 3.3e-5 / 2.9e-4 / 1.8e-4",
     }.items()
 })
-NOT_EARLIEST_FIRST = {
-    "S240413p_bayestar.multiorder.fits": "known: VLA S with calibrators, the first target P010 sets 11.49 h "
-    "into the block, another pointing up at the start sets at 11.23 h (the clustered order starts with "
-    "the earliest-setting target of those that can start earliest, which counts the phase calibrator)",
-}
-"""Maps where the first target was measured not to be the earliest-setting one up at the start
-(reported; xfail only while it is not)."""
 TIMINGS = {}
 """CPU seconds (process time: the wall time of an idle machine) per (map, catalog, telescope, case);
 written to ``$PISO_TIMINGS_FILE`` (one JSON line per map) when that is set."""
@@ -368,7 +361,7 @@ def test_scans_above_the_elevation_limit(cases):
         _check_elevations(case)
 
 
-def test_first_target_is_earliest_setting_with_calibrators(request, cases):
+def test_first_target_is_earliest_setting_with_calibrators(cases):
     """Acceptance (b): with calibrators the first calibrator group is the one that sets first
     and its first target the earliest-setting one: the first target scan is the earliest-
     setting of the kept pointings up at the block start, and the phase calibrator scan before
@@ -389,9 +382,6 @@ def test_first_target_is_earliest_setting_with_calibrators(request, cases):
         first = plan.scans[first_i]
         k = [p.name for p in plan.pointings].index(first.pointing)
         earliest = bool(up[k] and set_s[k] <= set_s[up].min() + 1.0)
-        name = request.node.callspec.params["cases"]
-        if not earliest and name in NOT_EARLIEST_FIRST:
-            pytest.xfail(NOT_EARLIEST_FIRST[name])
         assert earliest, (case.key, first.pointing, set_s[k] / 3600, float(set_s[up].min() / 3600))
         before = [s for s in plan.scans[:first_i] if s.kind == "phase"]
         cal = first.extra.get("phase_calibrator")
