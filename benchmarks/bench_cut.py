@@ -9,7 +9,9 @@ block that overruns, the pointings are selected with the whole block as budget (
 for slews, waits or calibrators: one round of :func:`piso.pipeline.observe`). Then:
 
 * **value cut**: :func:`piso.schedule.schedule_plan` (what piso does: drop the pointings of
-  least probability per second of block they use, re-time, fillers back where they fit);
+  least probability per second of block they use, re-time, give the freed time back to the
+  pointings cut, best value first, where they fit whole; never below the tail of its own
+  order timed without end);
 * **tail cut** (built here for the comparison only): the same pointings ordered and timed
   without end (:func:`schedule_plan` with a budget nothing overruns), then the longest prefix
   of that order whose scans all end in the block -- with calibrators, cut after a
@@ -21,6 +23,7 @@ value - tail. Cases whose selection fits the block (nothing to cut) are reported
 """
 
 import argparse
+import functools
 import json
 import sys
 import time
@@ -72,14 +75,15 @@ def tail_cut(plan, tel, settings, budget):
     return sum(p.probability for p in kept), len(kept)
 
 
-def one(path, telescope, band, calibrators, hours=7.5):
-    from piso.calibrators.select import CalibratorSettings
-    from piso.localization import Localization
+@functools.lru_cache(maxsize=2)
+def selection(path, telescope, band, hours=7.5):
+    """``(inputs, start, plan, wall s)``: the pointings selected with the whole block (shared by
+    the blocks with and without calibrators)."""
     from astropy.time import TimeDelta
 
+    from piso.localization import Localization
     from piso.pipeline import PlanRequest, observable_probability, prepare, resolve_start, run
     from piso.planner import Problem
-    from piso.schedule import ScheduleSettings, schedule_plan
     from piso.visibility import observable_mask
 
     loc = Localization.read(path)
@@ -87,8 +91,6 @@ def one(path, telescope, band, calibrators, hours=7.5):
                                  distance_range=None if loc.is_3d else tuple(x * u.Mpc for x in DISTANCE_2D), time_budget=hours * u.h))
     with mock.patch.object(Time, "now", return_value=NOW):
         start, _ = resolve_start("auto", inputs)
-    settings = ScheduleSettings(start=start, calibrators=CalibratorSettings(band=band) if calibrators else None,
-                                max_seconds=0.2)
     block = hours * 3600.0
     # the observable galaxies, as observe() takes them; selected with the whole block
     pr, cat = inputs.problem, inputs.catalog
@@ -101,8 +103,20 @@ def one(path, telescope, band, calibrators, hours=7.5):
                   window_s=window[ok])
     t0 = time.perf_counter()
     plan = run(inputs, "piso", problem=sub, budget_s=block)
+    return inputs, start, plan, time.perf_counter() - t0
+
+
+def one(path, telescope, band, calibrators, hours=7.5):
+    from piso.calibrators.select import CalibratorSettings
+    from piso.schedule import ScheduleSettings, schedule_plan
+
+    inputs, start, plan, t_sel = selection(path, telescope, band, hours)
+    settings = ScheduleSettings(start=start, calibrators=CalibratorSettings(band=band) if calibrators else None,
+                                max_seconds=0.2)
+    block = hours * 3600.0
+    t0 = time.perf_counter()
     value = schedule_plan(plan, inputs.telescope, settings, budget_s=block)
-    t_value = time.perf_counter() - t0
+    t_value = time.perf_counter() - t0 + t_sel
     cut = [d for d in value.summary.get("left_out_pointings", []) if d["reason"] == "budget spent"]
     tail_p, tail_n = tail_cut(plan, inputs.telescope, settings, block) if cut else (value.probability,
                                                                                   len(value.pointings))
@@ -118,7 +132,14 @@ def main(argv=None):
     ap.add_argument("--maps", nargs="*", default=sorted(p.name for p in SHARED.glob("*.fits*")))
     ap.add_argument("--md")
     ap.add_argument("--json")
+    ap.add_argument("--render", nargs="*", help="only write --md from these --json files (runs split by map)")
     a = ap.parse_args(argv)
+    if a.render:
+        rows = [r for f in a.render for r in json.loads(Path(f).read_text())]
+        order = {m.split(".")[0]: i for i, m in enumerate(a.maps)}
+        rows.sort(key=lambda r: order.get(r["map"], len(order)))
+        Path(a.md).write_text(to_markdown(rows))
+        return
     rows = []
     cols = ["map", "tel", "cal", "selected", "P_selected", "overruns", "value_n", "value_P", "tail_n", "tail_P",
             "diff", "wall_s"]
@@ -145,23 +166,26 @@ def to_markdown(rows):
              "`PYTHONPATH=src python benchmarks/bench_cut.py --md benchmarks/results/cut.md`: 20 000 synthetic",
              "galaxies per map (seed 1), 7.5 h, `--start auto` from 2026-12-15T00:00 UTC, pointings selected with",
              "the whole block (no overhead allowance) so that the block overruns; *value*: piso's cut",
-             "(`schedule_plan`), *tail*: the longest prefix of the unbounded order that fits (with calibrators",
-             "cut after a phase-calibrator scan). P = probability kept, n = pointings kept.", "",
+             "(`schedule_plan`: least probability per second of block dropped, re-timed, the freed time given",
+             "back best value first), *tail*: the longest prefix of the order timed without end that fits (with",
+             "calibrators cut after a phase-calibrator scan), built here by a separate `schedule_plan` run.",
+             "P = probability kept, n = pointings kept; wall s: selection (shared by the two calibrator",
+             "settings) + value cut, on a machine shared by 8 agents.", "",
              f"Blocks that overrun: {len(ok)}; value cut keeps less than the tail cut in {len(worse)}; "
              f"mean gain {np.mean([r['diff'] for r in ok]) if ok else 0:.5f}, "
              f"median relative gain {np.median([r['diff'] / r['tail_P'] for r in ok if r['tail_P'] > 0]) if ok else 0:.1%}.",
-             "", "| map | telescope | calibrators | selected (P) | value n / P | tail n / P | value - tail |",
-             "|---|---|---|---|---|---|---|"]
+             "", "| map | telescope | calibrators | selected (P) | value n / P | tail n / P | value - tail | wall s |",
+             "|---|---|---|---|---|---|---|---|"]
     for r in rows:
         if "error" in r:
-            lines.append(f"| {r['map']} | {r['tel']} | {'on' if r['cal'] else 'off'} | error: {r['error']} | | | |")
+            lines.append(f"| {r['map']} | {r['tel']} | {'on' if r['cal'] else 'off'} | error: {r['error']} | | | | |")
         elif not r["overruns"]:
             lines.append(f"| {r['map']} | {r['tel']} | {'on' if r['cal'] else 'off'} | {r['selected']} "
-                         f"({r['P_selected']:.4f}) | fits, nothing cut: {r['value_n']} / {r['value_P']:.4f} | | |")
+                         f"({r['P_selected']:.4f}) | fits, nothing cut: {r['value_n']} / {r['value_P']:.4f} | | | {r['wall_s']} |")
         else:
             lines.append(f"| {r['map']} | {r['tel']} | {'on' if r['cal'] else 'off'} | {r['selected']} "
                          f"({r['P_selected']:.4f}) | {r['value_n']} / {r['value_P']:.4f} | {r['tail_n']} / "
-                         f"{r['tail_P']:.4f} | {r['diff']:+.4f} |")
+                         f"{r['tail_P']:.4f} | {r['diff']:+.4f} | {r['wall_s']} |")
     return "\n".join(lines) + "\n"
 
 

@@ -125,10 +125,19 @@ def _block(inputs, band, calibrators, start, hours=BLOCK_H, iterations=1):
     return observe(inputs, "piso", settings, iterations=iterations)
 
 
-@functools.lru_cache(maxsize=None)
-def map_cases(name):
-    """Every block of one map: ``(cases, {telescope: [P at BUDGETS_H]})``, computed once."""
+@functools.lru_cache(maxsize=1)
+def _mgc():
+    """The 50MGC catalog, read once for all maps (None without the shared data)."""
     from piso.catalogs import read_catalog
+
+    path = shared_data_dir() / "catalogs" / "50MGC_catalog_short.fits.gz"
+    return read_catalog(path) if path.exists() else None
+
+
+@functools.lru_cache(maxsize=2)
+def map_cases(name):
+    """Every block of one map: ``(cases, {telescope: [P at BUDGETS_H]})``, computed once (the
+    module-scoped :func:`cases` fixture runs the tests map by map, so two maps in memory do)."""
     from piso.catalogs.synthetic import uniform_in_volume
     from piso.errors import PisoError
     from piso.localization import Localization
@@ -138,9 +147,9 @@ def map_cases(name):
     loc = Localization.read(path)
     catalogs = {"synthetic": uniform_in_volume(loc, N_GALAXIES, seed=1) if loc.is_3d
                 else _catalog_2d(loc, N_GALAXIES, seed=1)}
-    mgc = shared_data_dir() / "catalogs" / "50MGC_catalog_short.fits.gz"
-    if mgc.exists():
-        catalogs["50MGC"] = read_catalog(mgc)
+    mgc = _mgc()
+    if mgc is not None:
+        catalogs["50MGC"] = mgc
     drange = None if loc.is_3d else tuple(x * u.Mpc for x in DISTANCE_2D)
     cases, grows = [], {}
     for cname, cat in catalogs.items():
@@ -178,7 +187,7 @@ def map_cases(name):
     return cases, grows
 
 
-@pytest.fixture(params=MAPS or [None], ids=lambda m: str(m).split(".")[0])
+@pytest.fixture(scope="module", params=MAPS or [None], ids=lambda m: str(m).split(".")[0])
 def cases(request):
     if request.param is None:
         pytest.skip(f"no shared sky maps at {_SKYMAPS}")
@@ -414,3 +423,80 @@ def test_replan_never_shrinks_below_what_the_block_used(request, cases):
         for prev, r in zip(rounds, rounds[1:]):
             assert r["selection_budget_s"] >= np.floor(prev["exposure_s"]) - 1e-6, (case.key, rounds)
         assert case.plan.probability == pytest.approx(max(r["probability"] for r in rounds), rel=1e-12), case.key
+
+
+# --- the cut by value against the cut of the tail (issue 10) ------------------------------
+
+VALUE_CUT_CASES = [("S240413p_bayestar.multiorder.fits", "vla", "S"), ("S240413p_bayestar.multiorder.fits", "meerkat", "L"),
+                   ("S200225qbayestar.multiorder.fits", "vla", "S"), ("S200129m_bayestar.multiorder.fits", "vla", "S")]
+"""Real maps whose blocks overrun when selected with the whole block, with few enough pointings
+(13-37) that the ordering ends far from its time limit (the same order on any machine)."""
+
+
+def _overrunning_selection(name, tel, band):
+    """The pointings of one re-plan round selected with the whole block (no allowance for
+    slews, waits or calibrators: the block overruns), as ``benchmarks/bench_cut.py``."""
+    from astropy.time import TimeDelta
+
+    from piso.localization import Localization
+    from piso.pipeline import PlanRequest, observable_probability, prepare, run
+    from piso.planner import Problem
+    from piso.visibility import observable_mask
+
+    path = _SKYMAPS / name
+    loc = Localization.read(path)
+    from piso.catalogs.synthetic import uniform_in_volume
+
+    cat = uniform_in_volume(loc, N_GALAXIES, seed=1) if loc.is_3d else _catalog_2d(loc, N_GALAXIES, seed=1)
+    inputs = prepare(PlanRequest(skymap=str(path), catalog=cat, telescope=tel, band=band, time_budget=BLOCK_H * u.h,
+                                 distance_range=None if loc.is_3d else tuple(x * u.Mpc for x in DISTANCE_2D)))
+    start, block = _auto_start(inputs), BLOCK_H * 3600.0
+    pr, c = inputs.problem, inputs.catalog
+    ok = observable_mask(inputs.telescope, c.ra_deg[pr.index], c.dec_deg[pr.index], start,
+                         start + TimeDelta(block, format="sec"), min_duration=inputs.exposure.minimum_s)
+    window, need = observable_probability(inputs, [0.0], start, per_galaxy=True)
+    ok &= window >= need
+    sub = Problem(index=pr.index[ok], vec=pr.vec[ok], prob=pr.prob[ok], distance_mpc=pr.distance_mpc[ok],
+                  window_s=window[ok])
+    return inputs, start, run(inputs, "piso", problem=sub, budget_s=block)
+
+
+@pytest.mark.skipif(not MAPS, reason=f"no shared sky maps at {_SKYMAPS}")
+@pytest.mark.parametrize("name,tel,band", VALUE_CUT_CASES, ids=lambda x: str(x).split("_")[0])
+def test_value_cut_keeps_at_least_the_tail_cut(name, tel, band):
+    """Acceptance: on real maps, a block that overruns keeps whole pointings, fits, and keeps
+    at least the probability of the tail cut (the longest prefix of the order timed without
+    end whose scans all end in the block; with calibrators cut after a phase-calibrator
+    scan), computed here from the scans of that unbounded block."""
+    from piso.calibrators.select import CalibratorSettings
+    from piso.schedule import ScheduleSettings, schedule_plan
+
+    inputs, start, plan = _overrunning_selection(name, tel, band)
+    block = BLOCK_H * 3600.0
+    overran = 0
+    for cal in (False, True):
+        st = ScheduleSettings(start=start, calibrators=CalibratorSettings(band=band) if cal else None)
+        value = schedule_plan(plan, inputs.telescope, st, budget_s=block)
+        _check_whole(value)
+        cut = [d for d in value.summary["left_out_pointings"] if d["reason"] == "budget spent"]
+        if not cut:
+            continue
+        overran += 1
+        assert (Time(value.summary["end_utc"]) - start).sec <= block + MS
+        full = schedule_plan(plan, inputs.telescope, st, budget_s=block + 2 * sum(p.exposure_s for p in plan.pointings)
+                             + 4 * 3600.0)
+        stop = (_utc([s.stop_utc for s in full.scans]) - start).sec
+        last = -1
+        for j, s in enumerate(full.scans):
+            if stop[j] > block + 1e-6:
+                break
+            if not cal or s.kind == "phase" or all(x.kind != "target" for x in full.scans[j + 1:]):
+                last = j
+        seen, parts = {}, {}
+        for j, s in enumerate(full.scans):
+            if s.kind == "target":
+                parts[s.pointing] = s.n_parts
+                seen[s.pointing] = seen.get(s.pointing, 0) + (j <= last)
+        tail = sum(p.probability for p in full.pointings if seen.get(p.name) == parts.get(p.name))
+        assert value.probability >= tail - 1e-12, (name, tel, cal, value.probability, tail)
+    assert overran, (name, tel, "no block overran: pick another map")
