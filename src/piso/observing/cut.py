@@ -156,7 +156,7 @@ def insert_cheapest(seq, ks, ra, dec):
     return seq[:j] + [int(k) for k in ks] + seq[j:]
 
 
-def give_back(seq, block, out, pointings, owner, retime, room, insert, fill=None, max_trials=24):
+def give_back(seq, block, out, pointings, owner, retime, room, insert, fill=None, max_trials=24, max_misses=8):
     """Put pointings cut for the budget back into the block where they now fit.
 
     Parameters
@@ -182,8 +182,8 @@ def give_back(seq, block, out, pointings, owner, retime, room, insert, fill=None
         ``fill(seq, units) -> pointings``: the block timed with ``units`` (best first) after
         ``seq`` wherever they fit, and the pointings that fit whole; tried first, all at
         once; those are then placed with ``insert`` and the block re-timed in order.
-    max_trials : int
-        Most re-timings tried.
+    max_trials, max_misses : int
+        Most re-timings tried, and tried in a row without one that fits.
 
     Returns
     -------
@@ -191,30 +191,35 @@ def give_back(seq, block, out, pointings, owner, retime, room, insert, fill=None
         The order, the timed block and the pointings put back, best value per second first.
     """
     best = sorted(out, key=lambda pi: (-pointings[pi].probability / max(pointings[pi].exposure_s, 1.0), pi))
+    def units_of(pis):
+        return [int(k) for pi in pis for k in np.flatnonzero(owner == pi)]
+
     back, trials, left = [], 0, room(block)
-    if fill is not None and best:
-        fits = fill(seq, [int(k) for pi in best for k in np.flatnonzero(owner == pi)])
-        cand = seq
-        for pi in [pi for pi in best if pi in set(fits)]:
-            cand = insert(cand, [int(k) for k in np.flatnonzero(owner == pi)])
+    if fill is not None and best:  # all at once: those that fit after the others
+        fits = set(fill(seq, units_of(best)))
+        come = [pi for pi in best if pi in fits]
         trials += 1
-        for cand in ([cand, list(seq) + [int(k) for pi in best if pi in set(fits) for k in np.flatnonzero(owner == pi)]]
-                     if fits else []):
+        cheapest = seq
+        for pi in come:
+            cheapest = insert(cheapest, units_of([pi]))
+        for cand in ([cheapest, list(seq) + units_of(come)] if come else []):  # in order, then at the end
             got, ok = retime(cand)
             trials += 1
             if ok:
                 seq, block, left = cand, got, room(got)
-                back += [pi for pi in best if pi in set(fits)]
+                back += come
                 break
         best = [pi for pi in best if pi not in set(back)]
+    misses = 0
     for pi in best:
-        if trials >= max_trials:
+        if trials >= max_trials or misses >= max_misses:
             break
         if pointings[pi].exposure_s > left + 1e-6:
             continue
         trials += 1
-        cand = insert(seq, [int(k) for k in np.flatnonzero(owner == pi)])
+        cand = insert(seq, units_of([pi]))
         got, ok = retime(cand)
+        misses = 0 if ok else misses + 1
         if ok:
             seq, block, left = cand, got, room(got)
             back.append(pi)
