@@ -40,18 +40,18 @@ MS = 0.01  # s: scan times are written to the millisecond
 
 _SKYMAPS = shared_data_dir() / "skymaps"
 MAPS = sorted(p.name for p in _SKYMAPS.glob("*.fits*")) if _SKYMAPS.is_dir() else []
-SLOW_MAPS = {
+HEAVY_MAPS = {
     "GW170817_skymap.fits.gz": "250 CPU s (a nearby event: 20 000 galaxies at 40 Mpc, ~360 short VLA pointings; "
     "the VLA budget series 162 s, the VLA blocks 27-30 s each)",
     "MS181101ab_bayestar.multiorder.fits": "~100 CPU s (mock BNS at 40 Mpc, ~400-650 VLA pointings)",
-    "927563_lalinference.fits.gz": "70 CPU s (BNS at 90 Mpc; MeerKAT L blocks 15-17 s each, the budget series 22 s)",
-    "18951_bayestar.fits.gz": "~45 CPU s (BNS at 69 Mpc, ~450 VLA pointings)",
-    "S190814bv_5_LALInference.v1.fits.gz": "~165 CPU s (the VLA budget series 55 s, MeerKAT L blocks 23-24 s each, "
-    "reading the NSIDE 1024 map 3 times 24 s)",
+    "927563_lalinference.fits.gz": "70 CPU s (BNS at 90 Mpc; MeerKAT L blocks 13-17 s each, the budget series 22 s)",
+    "18951_bayestar.fits.gz": "40-45 CPU s (BNS at 69 Mpc, ~450 VLA pointings)",
+    "S190814bv_5_LALInference.v1.fits.gz": "~165 CPU s (the VLA budget series 55 s, MeerKAT L blocks 23-24 s each)",
     "GW190814_PublicationSamples.multiorder.fits": "141 CPU s (the VLA budget series 71 s, MeerKAT L blocks 22 s each)",
 }
-"""Maps whose blocks take too long for CI (CPU s measured on the 2-core machine): run only with
-``PISO_ALL_MAPS=1``."""
+"""The costliest maps (CPU s measured on the 2-core machine; ~13 min together, the whole suite
+stays within ~35 min of one core): run by default, as every other map; ``PISO_QUICK_MAPS=1``
+skips them in a quick local run."""
 NOT_MONOTONIC = {
     "MS181101ab_bayestar.multiorder.fits": "known bug in selection/re-plan (not the cut): the 12 h block "
     "selects 648 pointings, all up for their own time, but 164 of them 'set before they can be observed' "
@@ -191,8 +191,8 @@ def map_cases(name):
 def cases(request):
     if request.param is None:
         pytest.skip(f"no shared sky maps at {_SKYMAPS}")
-    if request.param in SLOW_MAPS and not os.environ.get("PISO_ALL_MAPS"):
-        pytest.skip(f"slow: {SLOW_MAPS[request.param]}; set PISO_ALL_MAPS=1 to run it")
+    if request.param in HEAVY_MAPS and os.environ.get("PISO_QUICK_MAPS"):
+        pytest.skip(f"PISO_QUICK_MAPS: heavy map, {HEAVY_MAPS[request.param]}")
     return map_cases(request.param)[0]
 
 
