@@ -135,7 +135,8 @@ def main(argv=None):
     ap.add_argument("--render", nargs="*", help="only write --md from these --json files (runs split by map)")
     a = ap.parse_args(argv)
     if a.render:
-        rows = [r for f in a.render for r in json.loads(Path(f).read_text())]
+        rows = list({(r["map"], r["tel"], r["cal"]): r for f in a.render for r in json.loads(Path(f).read_text())}
+                    .values())  # a case run twice (a split run restarted): the later row
         order = {m.split(".")[0]: i for i, m in enumerate(a.maps)}
         rows.sort(key=lambda r: order.get(r["map"], len(order)))
         Path(a.md).write_text(to_markdown(rows))
