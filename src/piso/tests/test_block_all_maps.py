@@ -462,7 +462,7 @@ def _overrunning_selection(name, tel, band):
 
 
 @pytest.mark.skipif(not MAPS, reason=f"no shared sky maps at {_SKYMAPS}")
-@pytest.mark.parametrize("name,tel,band", VALUE_CUT_CASES, ids=lambda x: str(x).split("_")[0])
+@pytest.mark.parametrize("name,tel,band", VALUE_CUT_CASES, ids=lambda x: str(x).split(".")[0].split("_")[0])
 def test_value_cut_keeps_at_least_the_tail_cut(name, tel, band):
     """Acceptance: on real maps, a block that overruns keeps whole pointings, fits, and keeps
     at least the probability of the tail cut (the longest prefix of the order timed without
