@@ -43,15 +43,17 @@ MAPS = sorted(p.name for p in _SKYMAPS.glob("*.fits*")) if _SKYMAPS.is_dir() els
 HEAVY_MAPS = {
     "GW170817_skymap.fits.gz": "250 CPU s (a nearby event: 20 000 galaxies at 40 Mpc, ~360 short VLA pointings; "
     "the VLA budget series 162 s, the VLA blocks 27-30 s each)",
-    "MS181101ab_bayestar.multiorder.fits": "~100 CPU s (mock BNS at 40 Mpc, ~400-650 VLA pointings)",
-    "927563_lalinference.fits.gz": "70 CPU s (BNS at 90 Mpc; MeerKAT L blocks 13-17 s each, the budget series 22 s)",
-    "18951_bayestar.fits.gz": "40-45 CPU s (BNS at 69 Mpc, ~450 VLA pointings)",
+    "MS181101ab_bayestar.multiorder.fits": "181 CPU s (mock BNS at 40 Mpc, ~400-650 VLA pointings; the VLA "
+    "budget series 128 s, the VLA blocks 21 s each)",
+    "927563_lalinference.fits.gz": "62 CPU s (BNS at 90 Mpc; MeerKAT L blocks 13 s each, the budget series 22 s)",
+    "18951_bayestar.fits.gz": "35 CPU s (BNS at 69 Mpc, ~450 VLA pointings; the VLA budget series 16 s)",
     "S190814bv_5_LALInference.v1.fits.gz": "~165 CPU s (the VLA budget series 55 s, MeerKAT L blocks 23-24 s each)",
     "GW190814_PublicationSamples.multiorder.fits": "141 CPU s (the VLA budget series 71 s, MeerKAT L blocks 22 s each)",
 }
-"""The costliest maps (CPU s measured on the 2-core machine; ~13 min together, the whole suite
-stays within ~35 min of one core): run by default, as every other map; ``PISO_QUICK_MAPS=1``
-skips them in a quick local run."""
+"""The costliest maps (CPU s, ``PISO_TIMINGS_FILE``, on the shared 2-core machine; GW170817,
+S190814bv and GW190814 as measured before the give-back of the cut; ~14 min together, the whole
+suite ~35 min of one core): run by default, as every other map; ``PISO_QUICK_MAPS=1`` skips them
+in a quick local run."""
 NOT_MONOTONIC = {
     "MS181101ab_bayestar.multiorder.fits": "known bug in selection/re-plan (not the cut): the 12 h block "
     "selects 648 pointings, all up for their own time, but 164 of them 'set before they can be observed' "
