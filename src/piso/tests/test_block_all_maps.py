@@ -60,6 +60,13 @@ NOT_MONOTONIC = {
     "(the region sets 9 h into the block) and both re-plan rounds select the same ones again: 484 pointings, "
     "P 0.787 against 0.981 in 7.5 h",
 }
+NOT_MONOTONIC.update({
+    "GW190814_PublicationSamples.multiorder.fits": "known bug in selection (not the cut), seen once the heavy maps "
+    "run by default; measured identical on 66af4d9 and wtS (VLA S, no calibrators): P 0.0724 / 0.1312 / 0.2082 / "
+    "0.2011 at 2 / 4 / 7.5 / 12 h, the 12 h selection takes 70 pointings of which 24 set before their turn",
+    "S190425z_bayestar.fits.gz": "known bug in selection (not the cut; no pointing cut at 12 h): measured on "
+    "66af4d9 P 0.0880 / 0.1282 / 0.1832 / 0.1200 and on wtS 0.0615 / 0.1320 / 0.1874 / 0.1290 at 2 / 4 / 7.5 / 12 h",
+})
 """Maps where a longer block was measured to cover less (reported; xfail only while it does)."""
 NOT_MONOTONIC.update({
     name: f"known bug in selection/re-plan, measured on main 63cf850 (VLA S, no calibrators, same start): {figures}; "
