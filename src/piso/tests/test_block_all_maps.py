@@ -40,18 +40,20 @@ MS = 0.01  # s: scan times are written to the millisecond
 
 _SKYMAPS = shared_data_dir() / "skymaps"
 MAPS = sorted(p.name for p in _SKYMAPS.glob("*.fits*")) if _SKYMAPS.is_dir() else []
-SLOW_MAPS = {
+HEAVY_MAPS = {
     "GW170817_skymap.fits.gz": "250 CPU s (a nearby event: 20 000 galaxies at 40 Mpc, ~360 short VLA pointings; "
     "the VLA budget series 162 s, the VLA blocks 27-30 s each)",
-    "MS181101ab_bayestar.multiorder.fits": "~100 CPU s (mock BNS at 40 Mpc, ~400-650 VLA pointings)",
-    "927563_lalinference.fits.gz": "70 CPU s (BNS at 90 Mpc; MeerKAT L blocks 15-17 s each, the budget series 22 s)",
-    "18951_bayestar.fits.gz": "~45 CPU s (BNS at 69 Mpc, ~450 VLA pointings)",
-    "S190814bv_5_LALInference.v1.fits.gz": "~165 CPU s (the VLA budget series 55 s, MeerKAT L blocks 23-24 s each, "
-    "reading the NSIDE 1024 map 3 times 24 s)",
+    "MS181101ab_bayestar.multiorder.fits": "181 CPU s (mock BNS at 40 Mpc, ~400-650 VLA pointings; the VLA "
+    "budget series 128 s, the VLA blocks 21 s each)",
+    "927563_lalinference.fits.gz": "62 CPU s (BNS at 90 Mpc; MeerKAT L blocks 13 s each, the budget series 22 s)",
+    "18951_bayestar.fits.gz": "35 CPU s (BNS at 69 Mpc, ~450 VLA pointings; the VLA budget series 16 s)",
+    "S190814bv_5_LALInference.v1.fits.gz": "~165 CPU s (the VLA budget series 55 s, MeerKAT L blocks 23-24 s each)",
     "GW190814_PublicationSamples.multiorder.fits": "141 CPU s (the VLA budget series 71 s, MeerKAT L blocks 22 s each)",
 }
-"""Maps whose blocks take too long for CI (CPU s measured on the 2-core machine): run only with
-``PISO_ALL_MAPS=1``."""
+"""The costliest maps (CPU s, ``PISO_TIMINGS_FILE``, on the shared 2-core machine; GW170817,
+S190814bv and GW190814 as measured before the give-back of the cut; ~14 min together, the whole
+suite ~35 min of one core): run by default, as every other map; ``PISO_QUICK_MAPS=1`` skips them
+in a quick local run."""
 NOT_MONOTONIC = {
     "MS220722v_bayestar.multiorder.fits": "known, in the order (not the selection): the 12 h selection "
     "is observable before it sets by earliest-deadline-first (setting by 10 h: 8.3 h of exposure and "
@@ -71,13 +73,10 @@ NOT_MONOTONIC = {
 MS181101ab, MS190227n, S200225q and S230522a are no longer here: since the selection keeps its
 beams observable before they set (:mod:`piso.deadlines`) they grow with the budget (before: 12 h
 covered less than 7.5 h on each)."""
-NOT_EARLIEST_FIRST = {
-    "S240413p_bayestar.multiorder.fits": "known: VLA S with calibrators, the first target P010 sets 11.49 h "
-    "into the block, another pointing up at the start sets at 11.23 h (the clustered order starts with "
-    "the earliest-setting target of those that can start earliest, which counts the phase calibrator)",
-}
-"""Maps where the first target was measured not to be the earliest-setting one up at the start
-(reported; xfail only while it is not)."""
+NOT_MONOTONIC["GW190814_PublicationSamples.multiorder.fits"] = (
+    "known, in selection (not the cut), seen once the heavy maps run by default; measured identical on "
+    "66af4d9 and before the deadline book (VLA S, no calibrators): P 0.0724 / 0.1312 / 0.2082 / 0.2011 at "
+    "2 / 4 / 7.5 / 12 h, the 12 h selection takes 70 pointings of which 24 set before their turn")
 TIMINGS = {}
 """CPU seconds (process time: the wall time of an idle machine) per (map, catalog, telescope, case);
 written to ``$PISO_TIMINGS_FILE`` (one JSON line per map) when that is set."""
@@ -134,10 +133,19 @@ def _block(inputs, band, calibrators, start, hours=BLOCK_H, iterations=1):
     return observe(inputs, "piso", settings, iterations=iterations)
 
 
-@functools.lru_cache(maxsize=None)
-def map_cases(name):
-    """Every block of one map: ``(cases, {telescope: [P at BUDGETS_H]})``, computed once."""
+@functools.lru_cache(maxsize=1)
+def _mgc():
+    """The 50MGC catalog, read once for all maps (None without the shared data)."""
     from piso.catalogs import read_catalog
+
+    path = shared_data_dir() / "catalogs" / "50MGC_catalog_short.fits.gz"
+    return read_catalog(path) if path.exists() else None
+
+
+@functools.lru_cache(maxsize=2)
+def map_cases(name):
+    """Every block of one map: ``(cases, {telescope: [P at BUDGETS_H]})``, computed once (the
+    module-scoped :func:`cases` fixture runs the tests map by map, so two maps in memory do)."""
     from piso.catalogs.synthetic import uniform_in_volume
     from piso.errors import PisoError
     from piso.localization import Localization
@@ -147,9 +155,9 @@ def map_cases(name):
     loc = Localization.read(path)
     catalogs = {"synthetic": uniform_in_volume(loc, N_GALAXIES, seed=1) if loc.is_3d
                 else _catalog_2d(loc, N_GALAXIES, seed=1)}
-    mgc = shared_data_dir() / "catalogs" / "50MGC_catalog_short.fits.gz"
-    if mgc.exists():
-        catalogs["50MGC"] = read_catalog(mgc)
+    mgc = _mgc()
+    if mgc is not None:
+        catalogs["50MGC"] = mgc
     drange = None if loc.is_3d else tuple(x * u.Mpc for x in DISTANCE_2D)
     cases, grows = [], {}
     for cname, cat in catalogs.items():
@@ -187,12 +195,12 @@ def map_cases(name):
     return cases, grows
 
 
-@pytest.fixture(params=MAPS or [None], ids=lambda m: str(m).split(".")[0])
+@pytest.fixture(scope="module", params=MAPS or [None], ids=lambda m: str(m).split(".")[0])
 def cases(request):
     if request.param is None:
         pytest.skip(f"no shared sky maps at {_SKYMAPS}")
-    if request.param in SLOW_MAPS and not os.environ.get("PISO_ALL_MAPS"):
-        pytest.skip(f"slow: {SLOW_MAPS[request.param]}; set PISO_ALL_MAPS=1 to run it")
+    if request.param in HEAVY_MAPS and os.environ.get("PISO_QUICK_MAPS"):
+        pytest.skip(f"PISO_QUICK_MAPS: heavy map, {HEAVY_MAPS[request.param]}")
     return map_cases(request.param)[0]
 
 
@@ -370,7 +378,7 @@ def test_scans_above_the_elevation_limit(cases):
         _check_elevations(case)
 
 
-def test_first_target_is_earliest_setting_with_calibrators(request, cases):
+def test_first_target_is_earliest_setting_with_calibrators(cases):
     """Acceptance (b): with calibrators the first calibrator group is the one that sets first
     and its first target the earliest-setting one: the first target scan is the earliest-
     setting of the kept pointings up at the block start, and the phase calibrator scan before
@@ -391,9 +399,6 @@ def test_first_target_is_earliest_setting_with_calibrators(request, cases):
         first = plan.scans[first_i]
         k = [p.name for p in plan.pointings].index(first.pointing)
         earliest = bool(up[k] and set_s[k] <= set_s[up].min() + 1.0)
-        name = request.node.callspec.params["cases"]
-        if not earliest and name in NOT_EARLIEST_FIRST:
-            pytest.xfail(NOT_EARLIEST_FIRST[name])
         assert earliest, (case.key, first.pointing, set_s[k] / 3600, float(set_s[up].min() / 3600))
         before = [s for s in plan.scans[:first_i] if s.kind == "phase"]
         cal = first.extra.get("phase_calibrator")
@@ -426,3 +431,80 @@ def test_replan_never_shrinks_below_what_the_block_used(request, cases):
         for prev, r in zip(rounds, rounds[1:]):
             assert r["selection_budget_s"] >= np.floor(prev["exposure_s"]) - 1e-6, (case.key, rounds)
         assert case.plan.probability == pytest.approx(max(r["probability"] for r in rounds), rel=1e-12), case.key
+
+
+# --- the cut by value against the cut of the tail (issue 10) ------------------------------
+
+VALUE_CUT_CASES = [("S240413p_bayestar.multiorder.fits", "vla", "S"), ("S240413p_bayestar.multiorder.fits", "meerkat", "L"),
+                   ("S200225qbayestar.multiorder.fits", "vla", "S"), ("S200129m_bayestar.multiorder.fits", "vla", "S")]
+"""Real maps whose blocks overrun when selected with the whole block, with few enough pointings
+(13-37) that the ordering ends far from its time limit (the same order on any machine)."""
+
+
+def _overrunning_selection(name, tel, band):
+    """The pointings of one re-plan round selected with the whole block (no allowance for
+    slews, waits or calibrators: the block overruns), as ``benchmarks/bench_cut.py``."""
+    from astropy.time import TimeDelta
+
+    from piso.localization import Localization
+    from piso.pipeline import PlanRequest, observable_probability, prepare, run
+    from piso.planner import Problem
+    from piso.visibility import observable_mask
+
+    path = _SKYMAPS / name
+    loc = Localization.read(path)
+    from piso.catalogs.synthetic import uniform_in_volume
+
+    cat = uniform_in_volume(loc, N_GALAXIES, seed=1) if loc.is_3d else _catalog_2d(loc, N_GALAXIES, seed=1)
+    inputs = prepare(PlanRequest(skymap=str(path), catalog=cat, telescope=tel, band=band, time_budget=BLOCK_H * u.h,
+                                 distance_range=None if loc.is_3d else tuple(x * u.Mpc for x in DISTANCE_2D)))
+    start, block = _auto_start(inputs), BLOCK_H * 3600.0
+    pr, c = inputs.problem, inputs.catalog
+    ok = observable_mask(inputs.telescope, c.ra_deg[pr.index], c.dec_deg[pr.index], start,
+                         start + TimeDelta(block, format="sec"), min_duration=inputs.exposure.minimum_s)
+    window, need = observable_probability(inputs, [0.0], start, per_galaxy=True)
+    ok &= window >= need
+    sub = Problem(index=pr.index[ok], vec=pr.vec[ok], prob=pr.prob[ok], distance_mpc=pr.distance_mpc[ok],
+                  window_s=window[ok])
+    return inputs, start, run(inputs, "piso", problem=sub, budget_s=block)
+
+
+@pytest.mark.skipif(not MAPS, reason=f"no shared sky maps at {_SKYMAPS}")
+@pytest.mark.parametrize("name,tel,band", VALUE_CUT_CASES, ids=lambda x: str(x).split(".")[0].split("_")[0])
+def test_value_cut_keeps_at_least_the_tail_cut(name, tel, band):
+    """Acceptance: on real maps, a block that overruns keeps whole pointings, fits, and keeps
+    at least the probability of the tail cut (the longest prefix of the order timed without
+    end whose scans all end in the block; with calibrators cut after a phase-calibrator
+    scan), computed here from the scans of that unbounded block."""
+    from piso.calibrators.select import CalibratorSettings
+    from piso.schedule import ScheduleSettings, schedule_plan
+
+    inputs, start, plan = _overrunning_selection(name, tel, band)
+    block = BLOCK_H * 3600.0
+    overran = 0
+    for cal in (False, True):
+        st = ScheduleSettings(start=start, calibrators=CalibratorSettings(band=band) if cal else None)
+        value = schedule_plan(plan, inputs.telescope, st, budget_s=block)
+        _check_whole(value)
+        cut = [d for d in value.summary["left_out_pointings"] if d["reason"] == "budget spent"]
+        if not cut:
+            continue
+        overran += 1
+        assert (Time(value.summary["end_utc"]) - start).sec <= block + MS
+        full = schedule_plan(plan, inputs.telescope, st, budget_s=block + 2 * sum(p.exposure_s for p in plan.pointings)
+                             + 4 * 3600.0)
+        stop = (_utc([s.stop_utc for s in full.scans]) - start).sec
+        last = -1
+        for j, s in enumerate(full.scans):
+            if stop[j] > block + 1e-6:
+                break
+            if not cal or s.kind == "phase" or all(x.kind != "target" for x in full.scans[j + 1:]):
+                last = j
+        seen, parts = {}, {}
+        for j, s in enumerate(full.scans):
+            if s.kind == "target":
+                parts[s.pointing] = s.n_parts
+                seen[s.pointing] = seen.get(s.pointing, 0) + (j <= last)
+        tail = sum(p.probability for p in full.pointings if seen.get(p.name) == parts.get(p.name))
+        assert value.probability >= tail - 1e-12, (name, tel, cal, value.probability, tail)
+    assert overran, (name, tel, "no block overran: pick another map")
