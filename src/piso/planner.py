@@ -273,10 +273,17 @@ def plan_piso(problem, search: BeamSearch, budget_s, *, fast=True):
         if ks.size == 0:
             return
         cos_cut = np.cos(min(np.pi, search.cut_arcmin * (1 + 1e-6) * np.pi / (180 * 60)))
-        hit = np.zeros(ks.size, bool)
-        for start in range(0, ks.size, 4096):
-            part = slice(start, start + 4096)
-            hit[part] = (centre[ks[part]] @ vec[claimed].T >= cos_cut - 1e-12).any(axis=1)
+        claimed = np.asarray(claimed, dtype=np.intp)
+        if ks.size * claimed.size > 1 << 22:  # many claimed (a booking made galaxies unreachable): a tree
+            # dot >= cos_cut - 1e-12  <=>  chord <= sqrt(2 - 2 cos_cut + 2e-12)
+            bound = np.sqrt(2.0 - 2.0 * cos_cut + 2e-12) * (1 + 1e-12)
+            d, _ = cKDTree(vec[claimed]).query(centre[ks], distance_upper_bound=bound)
+            hit = np.isfinite(d)
+        else:
+            hit = np.zeros(ks.size, bool)
+            for start in range(0, ks.size, 4096):
+                part = slice(start, start + 4096)
+                hit[part] = (centre[ks[part]] @ vec[claimed].T >= cos_cut - 1e-12).any(axis=1)
         hit |= T_of[ks] > cap()  # the time left now cuts their claim: re-score those too
         estimate(ks[hit], keep_old=True)
         rest = ks[~hit]

@@ -269,10 +269,12 @@ def schedule_plan(plan, telescope, settings, *, budget_s, keep_order=False) -> P
             measured = True
             big = dict(ctx, budget=budget + 2 * float(exp.sum()) + 4 * 3600.0)
             idx2 = np.array([k for k in range(n) if int(owner[k]) not in dropped], dtype=np.intp)
-            # ordered afresh without the budget's deadlines: the order whose tail a cut by
-            # position would keep; the block is re-timed in it, less what the cut drops
-            raw_b, _, info_b, _, seq_b = _one_block(big, idx2, max_s)
-            tail, seq = (raw_b, units + (info_b["units"] if info_b else []), seq_b), seq_b
+            # costs measured in the block's own order (kept: ordered with the budget's deadlines);
+            # the tail floor from an order made afresh without them, whose tail a cut by
+            # position would keep
+            raw_b, _, info_b, _, _ = _one_block(big, idx2, max_s, seq=seq)
+            raw_t, _, info_t, _, seq_t = _one_block(big, idx2, max_s)
+            tail = (raw_t, units + (info_t["units"] if info_t else []), seq_t)
             cut = value_cut(raw_b, owner, units + (info_b["units"] if info_b else []), n, pointings,
                             [pi for pi in range(len(pointings)) if pi not in dropped], budget_left, budget,
                             settings.slew_in_budget)
