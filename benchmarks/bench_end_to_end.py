@@ -320,10 +320,9 @@ def markdown(rows, maps, meta, before=None):
         lines += ["", f"`piso --help`: {h['wall_s']:.2f} s wall (runs {', '.join(f'{w:.2f}' for w in h['walls_s'])}), "
                       "target ≤ 0.5 s" + (f"; before: {before['meta']['help']['wall_s']:.2f} s" if before else "") + "."]
     lines += ["", meta["gwemopt"], "",
-              "Probabilities of different runs differ because `--start auto` follows the clock and, with a fixed "
-              "`--start`, because the ordering's local search stops on a wall-clock limit (a loaded machine "
-              "gives slightly different schedules); the quality check (speed-ups on against off, same inputs) "
-              "is `src/piso/tests/test_speed.py`.", ""]
+              "Probabilities of runs with `--start auto` differ because it follows the clock; with a fixed "
+              "`--start` a plan is reproducible (the ordering stops on an effort, not the clock); the quality "
+              "check (speed-ups on against off, same inputs) is `src/piso/tests/test_speed.py`.", ""]
     return "\n".join(lines)
 
 
