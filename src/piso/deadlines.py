@@ -21,15 +21,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["MARGIN", "STEP_S", "BlockWindows", "DeadlineBook", "block_windows", "galaxy_windows"]
+__all__ = ["STEP_S", "BlockWindows", "DeadlineBook", "block_windows", "galaxy_windows"]
 
 STEP_S = 300.0
 """Grid of the deadline book (s): a 12 h block has 145 release/deadline times, so a slack
 query or a booking is one pass over a 145 x 145 array."""
-
-
-MARGIN = 0.0
-"""Share of every interval of the block the book leaves free for the order's detours."""
 
 
 def galaxy_windows(rise_s, length_s, block_s):
@@ -144,10 +140,8 @@ class DeadlineBook:
         self.overhead_share = float(overhead_share)
         m = max(1, int(np.ceil(self.horizon_s / self.step_s - 1e-9)))
         self.grid = np.minimum(np.arange(m + 1) * self.step_s, self.horizon_s)
-        # a >= b: <= 0, never a beam's window; the margin only before a deadline inside the block
-        span = self.grid[None, :] - self.grid[:, None]
-        self.slack = np.where(self.grid[None, :] < self.horizon_s, span * (1.0 - MARGIN), span)
-        self.n = 0
+        # a >= b: <= 0, never a beam's window
+        self.slack = self.grid[None, :] - self.grid[:, None]
 
     def _slots(self, release_s, deadline_s):
         a = int(np.clip(np.ceil(release_s / self.step_s - 1e-9), 0, self.grid.size - 1))
@@ -179,7 +173,6 @@ class DeadlineBook:
         """Book a beam (the caller checked :meth:`fits`)."""
         a, b = self._slots(release_s, deadline_s)
         self.slack[:a + 1, b:] -= self.booked_s(exposure_s)
-        self.n += 1
 
     def slack_many_s(self, release_s, deadline_s):
         """:meth:`slack_s` of many windows at once (arrays)."""

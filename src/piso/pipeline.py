@@ -358,7 +358,7 @@ def _galaxy_sky(inputs, now):
     return rise, length, need, inside, pr.prob
 
 
-def observable_probability(inputs, offsets_s, now, *, per_galaxy=False, weighted=False):
+def observable_probability(inputs, offsets_s, now, *, per_galaxy=False, weighted=False, sky=None):
     """Probability of the region observable in a block starting ``offsets_s`` after ``now``.
 
     A galaxy counts when it is above the elevation limit (and inside the declination
@@ -367,11 +367,12 @@ def observable_probability(inputs, offsets_s, now, *, per_galaxy=False, weighted
     sidereal rate. The Sun is not considered here (:func:`observe` removes what is too
     close to it). Vectorised over galaxies and starts. ``weighted``: each galaxy counts with
     the share of the block it is up (probability x time, what a block can spend on it).
+    ``sky``: :func:`_galaxy_sky` at ``now``, when the caller has it.
     """
     from .visibility import SIDEREAL_DAY
 
     block = float(u.Quantity(inputs.request.time_budget).to_value(u.s))
-    rise, length, need, inside, prob = _galaxy_sky(inputs, now)
+    rise, length, need, inside, prob = _galaxy_sky(inputs, now) if sky is None else sky
     offsets = np.atleast_1d(np.asarray(offsets_s, float))
     if per_galaxy:  # the longest stretch each galaxy is up in the block starting at offsets[0]
         a = offsets[0]
@@ -394,15 +395,16 @@ def observable_probability(inputs, offsets_s, now, *, per_galaxy=False, weighted
     return out
 
 
-def region_up_s(inputs, offset_s, now, mask=None):
+def region_up_s(inputs, offset_s, now, mask=None, sky=None):
     """``(first, last)``: seconds from the start of the block at ``offset_s`` after ``now``
     at which the first galaxy of the region observable in it (up for its own time, inside
     the declination limits) is up, and the last one sets (or the block ends); ``(nan, nan)``
-    when none is observable. ``mask``: only these galaxies of ``inputs.problem``."""
+    when none is observable. ``mask``: only these galaxies of ``inputs.problem``; ``sky``:
+    :func:`_galaxy_sky` at ``now``, when the caller has it."""
     from .visibility import SIDEREAL_DAY
 
     block = float(u.Quantity(inputs.request.time_budget).to_value(u.s))
-    rise, length, need, inside, prob = _galaxy_sky(inputs, now)
+    rise, length, need, inside, prob = _galaxy_sky(inputs, now) if sky is None else sky
     a = float(offset_s)
     first, last = np.full(rise.size, np.inf), np.full(rise.size, -np.inf)
     ok = np.zeros(rise.size, bool)
@@ -551,11 +553,11 @@ def observe(inputs: Inputs, method, settings, *, iterations=4, spare_time="deepe
     ok = observable_mask(inputs.telescope, ra, dec, settings.start, settings.start + TimeDelta(block, format="sec"),
                          min_duration=inputs.exposure.minimum_s)
     # a galaxy up for less than its own on-axis time in the block cannot be reached there
-    window, need = observable_probability(inputs, [0.0], settings.start, per_galaxy=True)
+    sky = _galaxy_sky(inputs, settings.start)
+    window, need = observable_probability(inputs, [0.0], settings.start, per_galaxy=True, sky=sky)
     ok &= window >= need
     sub = Problem(index=pr.index[ok], vec=pr.vec[ok], prob=pr.prob[ok], distance_mpc=pr.distance_mpc[ok],
-                  window_s=window[ok], windows=block_windows(inputs.telescope, settings, _galaxy_sky(inputs, settings.start),
-                                                             block)[ok])  # helper R: setting deadlines
+                  window_s=window[ok], windows=block_windows(inputs.telescope, settings, sky, block)[ok])
     unobservable = {"n_galaxies": int(np.count_nonzero(~ok)), "probability": float(pr.prob[~ok].sum())}
     best, budget, rounds = None, block, []
     cut_at = block  # the smallest selection budget whose schedule had to cut pointings
@@ -693,19 +695,20 @@ def end_block_early(plan, inputs, start):
     used = float(s.get("block_used_s", 0.0))
     if not plan.scans or block - used < END_EARLY_S:
         return plan
-    first, last = region_up_s(inputs, 0.0, start)
+    sky = _galaxy_sky(inputs, start)  # one sky for every block start looked at below
+    first, last = region_up_s(inputs, 0.0, start, sky=sky)
     if not np.isfinite(last):
         return plan
     claimed = np.concatenate([np.asarray(p.galaxies["id"]).astype(str) for p in plan.pointings] or [[]])
     ids = np.asarray(inputs.catalog.id)[inputs.problem.index].astype(str)
-    _, last_free = region_up_s(inputs, 0.0, start, mask=~np.isin(ids, claimed))
+    _, last_free = region_up_s(inputs, 0.0, start, mask=~np.isin(ids, claimed), sky=sky)
     sets = [min(block, (Time(p.extra["set_utc"], format="isot", scale="utc") - start).to_value(u.s))
             if p.extra.get("set_utc") else block for p in plan.pointings]
     end = float(np.ceil(max([used] + sets + ([last_free] if np.isfinite(last_free) else []))))
     if block - end < END_EARLY_S:
         return plan
     # the longest the region stays up in a block starting any 15 min of the next 24 h
-    spans = [b - a for a, b in (region_up_s(inputs, o, start) for o in np.arange(0.0, 86400.0, AUTO_STEP_S))]
+    spans = [b - a for a, b in (region_up_s(inputs, o, start, sky=sky) for o in np.arange(0.0, 86400.0, AUTO_STEP_S))]
     longest = float(np.nanmax(spans)) if np.any(np.isfinite(spans)) else last - first
     why = ("every galaxy of the region still up is covered and the block's pointings have set"
            if end < last - 1.0 else "the region has set")

@@ -157,8 +157,9 @@ def _booked(book, problem, placed, alive, need):
     if book is None:
         return placed.members
     book.add(*problem.windows.of(placed.members), placed.exposure_s)
-    rows = np.flatnonzero(alive)
-    rows = rows[~np.isin(rows, placed.members)]
+    rest = alive.copy()
+    rest[placed.members] = False
+    rows = np.flatnonzero(rest)
     return np.concatenate([placed.members, problem.windows.unreachable(book, rows, need[rows])])
 
 

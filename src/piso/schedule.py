@@ -39,7 +39,7 @@ from astropy.time import Time, TimeDelta
 
 from .errors import PisoError
 from .units import value_in
-from .observing.cut import give_back, insert_cheapest, tail_prefix, value_cut
+from .observing.cut import give_back, insert_cheapest, tail_prefix, value_cut, whole_pointings
 from .observing.timeline import BUDGET, NOT_UP, SETS, Antenna, Sky, iso, make_scans, time_scan, wrap_delta
 from .ordering import nnls_order
 from .plan import Plan
@@ -249,7 +249,7 @@ def schedule_plan(plan, telescope, settings, *, budget_s, keep_order=False) -> P
         partial = {}
         for k, reason in left:
             partial.setdefault(int(owner[k]), reason)
-        whole = _whole(raw, owner, units, n)
+        whole = whole_pointings(raw, owner, units, n)
         incomplete = sorted((done - whole) | set(partial))
         reasons = {}
         for pi in incomplete:
@@ -302,7 +302,7 @@ def _give_back(ctx, raw, cal_info, seq, dropped, note, tail, max_s):
     def retime(order):
         got, left, info, _, used = _one_block(ctx, np.array(sorted(order), dtype=np.intp), max_s, seq=order)
         want = {int(owner[k]) for k in order}
-        return (got, info, list(used)), not left and _whole(got, owner, units, n) == want
+        return (got, info, list(used)), not left and whole_pointings(got, owner, units, n) == want
 
     def room(block):
         got = block[0]
@@ -310,7 +310,7 @@ def _give_back(ctx, raw, cal_info, seq, dropped, note, tail, max_s):
             return budget - (float(got[-1]["stop"]) if got else 0.0)
         return budget - sum((x["stop"] - x["begin"]) + x["wait"] + float(x.get("overhead", 0.0)) for x in got)
 
-    whole = _whole(raw, owner, units, n)
+    whole = whole_pointings(raw, owner, units, n)
     if tail is not None:
         keep = tail_prefix(tail[0], owner, tail[1], n, budget, ctx["settings"].slew_in_budget)
         if sum(pointings[pi].probability for pi in keep) > sum(pointings[pi].probability for pi in whole) + 1e-15:
@@ -325,15 +325,14 @@ def _give_back(ctx, raw, cal_info, seq, dropped, note, tail, max_s):
                 note["tail_floor"] = True
     out = [pi for pi, r in dropped.items() if r == BUDGET]
     if out and seq is not None:
-        pos = np.array([x["ra_deg"] for x in units]), np.array([x["dec_deg"] for x in units])
+        pos = ctx["ra"], ctx["dec"]
         seq0 = [k for k in seq if int(owner[k]) in whole]
         place = (lambda q, ks: list(q) + list(ks)) if ctx["ranked"] else (lambda q, ks: insert_cheapest(q, ks, *pos))
 
         def fill(order, ks):
             got, _, _, _, _ = _one_block(ctx, np.array(sorted(order), dtype=np.intp), max_s,
                                          np.array(ks, dtype=np.intp), seq=order)
-            placed = {int(owner[x["k"]]) for x in got if x["k"] < n}
-            return sorted((_whole(got, owner, units, n) & placed) - {int(owner[k]) for k in order})
+            return sorted(whole_pointings(got, owner, units, n) - {int(owner[k]) for k in order})
 
         _, block, back = give_back(seq0, (raw, cal_info, seq), out, pointings, owner, retime, room, place, fill)
         if back:
@@ -344,14 +343,6 @@ def _give_back(ctx, raw, cal_info, seq, dropped, note, tail, max_s):
     return raw, cal_info, seq
 
 
-def _whole(raw, owner, units, n):
-    """Pointings all of whose parts are in ``raw``."""
-    seen = {}
-    for s in raw:
-        if s["k"] < n:
-            pi = int(owner[s["k"]])
-            seen[pi] = seen.get(pi, 0) + 1
-    return {pi for pi, c in seen.items() if c == units[np.flatnonzero(owner == pi)[0]]["n_parts"]}
 
 
 def _drop_orphan_calibrators(raw, n):

@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["block_costs", "give_back", "insert_cheapest", "tail_prefix", "value_cut"]
+__all__ = ["block_costs", "give_back", "insert_cheapest", "tail_prefix", "value_cut", "whole_pointings"]
 
 
 def block_costs(raw, owner, units, n, slew_in_budget=True):
@@ -131,8 +131,13 @@ def tail_prefix(raw, owner, units, n, budget, slew_in_budget=True):
         k = s["k"]
         if not has_cal or (k >= n and units[k].get("kind", "phase") == "phase") or not later_target[j + 1]:
             last = j
+    return whole_pointings(raw[:last + 1], owner, units, n)
+
+
+def whole_pointings(raw, owner, units, n):
+    """Pointings all of whose parts are in ``raw`` (target units ``< n``)."""
     seen = {}
-    for s in raw[:last + 1]:
+    for s in raw:
         if s["k"] < n:
             pi = int(owner[s["k"]])
             seen[pi] = seen.get(pi, 0) + 1
