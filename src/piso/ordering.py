@@ -655,7 +655,7 @@ def nnls_order(cost, start=None, *, deadline=None, duration=None, time_cost=None
 
 
 def _nn_ls(c, start, second, timed, tc, dur, rel, dl, t0, urgency_s, local_search, deadline_at,
-           neighbours=10, meter=None):
+           neighbours, meter):
     """Nearest neighbour from ``start`` (optionally forced through ``second``), then local search."""
     n = c.shape[0]
     order = [start]
@@ -734,6 +734,6 @@ def _nn_ls(c, start, second, timed, tc, dur, rel, dl, t0, urgency_s, local_searc
         fast.meter = _Meter(np.inf, deadline_at)
         fast.value = fast.cost()
         fast.descend(fast.o)
-        fast.meter = _Meter(np.inf, deadline_at) if meter is None else meter
+        fast.meter = meter
         return np.asarray(fast.o, dtype=np.intp), dropped, fast
     return order, dropped, None

@@ -272,8 +272,10 @@ def schedule_plan(plan, telescope, settings, *, budget_s, keep_order=False) -> P
             # costs measured in the block's own order (kept: ordered with the budget's deadlines);
             # the tail floor from an order made afresh without them, whose tail a cut by
             # position would keep
-            raw_b, _, info_b, _, _ = _one_block(big, idx2, max_s, seq=seq)
-            raw_t, _, info_t, _, seq_t = _one_block(big, idx2, max_s)
+            raw_b, _, info_b, _, seq_b = _one_block(big, idx2, max_s, seq=seq)
+            # a ranked plan keeps its rank order: the fresh order is the same block
+            raw_t, _, info_t, _, seq_t = (raw_b, None, info_b, None, seq_b) if ctx["ranked"] \
+                else _one_block(big, idx2, max_s)
             tail = (raw_t, units + (info_t["units"] if info_t else []), seq_t)
             cut = value_cut(raw_b, owner, units + (info_b["units"] if info_b else []), n, pointings,
                             [pi for pi in range(len(pointings)) if pi not in dropped], budget_left, budget,
