@@ -144,6 +144,11 @@ class BeamSearch:
     """Centres tried by the quick search (the seed and the closest galaxies)."""
     max_batch_elements: int = 200_000
     """Size of a batch (candidates x centres x neighbours) evaluated at once."""
+    overhead_s: float = 0.0
+    """Seconds a pointing costs in the block besides its exposure (slew and settle before it),
+    counted in the time of the ``rate`` objectives: :math:`P_b/(T + o)`. Where exposures are
+    comparable to ``o`` (slew-bound mosaics) this prefers fewer, longer beams. 0 (default):
+    the paper's :math:`P_b/T`."""
     _grid: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self):
@@ -161,6 +166,9 @@ class BeamSearch:
         self._grid = _hex_grid(self.grid_step) if shift > 0 else np.zeros((1, 2))
         self.tmin = self.exposure.minimum_s
         self.cap = self.exposure.cap_s
+        if not np.isfinite(self.overhead_s) or self.overhead_s < 0:
+            raise PisoError(f"the per-pointing overhead must be a non-negative number of seconds, got {self.overhead_s}")
+        self.overhead_s = float(self.overhead_s)
 
     @property
     def neighbourhood_arcmin(self):
@@ -229,10 +237,11 @@ class BeamSearch:
         return score.reshape(shape), np.maximum(self.tmin, thr).reshape(shape), thr.reshape(shape)
 
     def _objective(self, P, T):
+        """Score of a beam of probability ``P`` and exposure ``T``: increasing in ``P``, decreasing in ``T``."""
         with np.errstate(divide="ignore", invalid="ignore"):
             if self.objective == "probability":
                 return np.where(P > 0, P - 1e-12 * T, -np.inf)
-            return np.where(P > 0, P / T, -np.inf)
+            return np.where(P > 0, P / (T + self.overhead_s), -np.inf)
 
     def upper_bounds(self, csr, prob, tau, alive, cap, rows=None):
         r"""A bound on candidates' scores that removals and a smaller cap can only lower.
@@ -294,7 +303,7 @@ class BeamSearch:
         csum = np.cumsum(p)
         base = np.r_[0.0, csum[starts[1:] - 1]]
         P = csum - np.repeat(base, np.diff(np.r_[starts, owner.size]))
-        s = P if self.objective == "probability" else P / np.maximum(self.tmin, t0)
+        s = P if self.objective == "probability" else P / (np.maximum(self.tmin, t0) + self.overhead_s)
         ub[owner[starts]] = np.maximum.reduceat(s, starts)
         return ub
 
