@@ -523,7 +523,8 @@ REPLAN_MIN_STEP = 0.02
 """... and whose next budget moves by less than this share of the block ends the rounds."""
 
 
-def observe(inputs: Inputs, method, settings, *, iterations=4, spare_time="deepen", efficiency=0.0) -> Plan:
+def observe(inputs: Inputs, method, settings, *, iterations=4, spare_time="deepen", efficiency=0.0,
+            pointing_overhead=None) -> Plan:
     """Plan and schedule one block: only observable galaxies, overheads inside the budget.
 
     Galaxies that cannot be observed at all in the block (declination limit, never
@@ -541,7 +542,14 @@ def observe(inputs: Inputs, method, settings, *, iterations=4, spare_time="deepe
     to the pointings worth most as longer exposures (``spare_time="deepen"``, see
     :mod:`piso.observing.fill`; ``"none"``: kept free), reported in ``summary["spare_time"]``,
     after the efficiency rule when ``efficiency`` > 0 (:func:`piso.observing.fill.scan_efficiency`).
+
+    ``pointing_overhead`` (s): what a pointing costs the block besides its exposure, in the
+    PISO objective (:attr:`piso.placement.BeamSearch.overhead_s`; the ranked methods do not
+    score beams); default (None): the
+    selection's slew allowance (:func:`selection_overhead_s`) when slews count in the block.
     """
+    import dataclasses
+
     from astropy.time import TimeDelta
 
     from .schedule import schedule_plan
@@ -559,6 +567,9 @@ def observe(inputs: Inputs, method, settings, *, iterations=4, spare_time="deepe
     sub = Problem(index=pr.index[ok], vec=pr.vec[ok], prob=pr.prob[ok], distance_mpc=pr.distance_mpc[ok],
                   window_s=window[ok], windows=block_windows(inputs.telescope, settings, sky, block)[ok])
     unobservable = {"n_galaxies": int(np.count_nonzero(~ok)), "probability": float(pr.prob[~ok].sum())}
+    o = selection_overhead_s(inputs.telescope, settings) if pointing_overhead is None else float(pointing_overhead)
+    if method == "piso" and o != inputs.search.overhead_s:  # a search of its own (the bounds cached on a problem are per search)
+        inputs = dataclasses.replace(inputs, search=dataclasses.replace(inputs.search, overhead_s=o))
     best, budget, rounds = None, block, []
     cut_at = block  # the smallest selection budget whose schedule had to cut pointings
     for _ in range(max(1, iterations)):
@@ -614,6 +625,17 @@ def observe(inputs: Inputs, method, settings, *, iterations=4, spare_time="deepe
     best = use_spare_time(best, inputs.telescope, settings, budget_s=block, keep_order=method.startswith("ranked"),
                           mode=spare_time, efficiency=efficiency)
     return best.recount()
+
+
+def selection_overhead_s(telescope, settings):
+    """Seconds a pointing costs a block besides its exposure, as the selection counts it: the
+    slew (with settle) of :data:`piso.deadlines.OVERHEAD_MOVE_DEG` on each axis when slews count
+    in the block (``settings.slew_in_budget``), else 0."""
+    from .deadlines import OVERHEAD_MOVE_DEG
+
+    if not getattr(settings, "slew_in_budget", True):
+        return 0.0
+    return float(telescope.slew_model().move_time(OVERHEAD_MOVE_DEG, OVERHEAD_MOVE_DEG))
 
 
 START_WAIT_S = 300.0
