@@ -702,7 +702,9 @@ def end_block_early(plan, inputs, start):
 
     After the block's last scan, what could still be observed is a galaxy of the region not
     yet covered that is up for its own time (:func:`region_up_s`) or more time on a pointing
-    of the block whose centre is still up. When the later of those ends (and of the last scan)
+    of the block whose centre is still up; the latter only when the spare-time step did not
+    deepen (``summary["spare_time"]["mode"]`` not ``deepen``: it gave the block's pointings
+    what the block could take). When the later of those ends (and of the last scan)
     is at least ``END_EARLY_S`` before the block's end, the block ends then: the summary's
     ``budget_s`` becomes that length (so the block-use figure is over the block the scans
     show), ``block_end_utc`` its end, and ``summary["block_end"]`` gives ``requested_s``,
@@ -724,16 +726,22 @@ def end_block_early(plan, inputs, start):
     claimed = np.concatenate([np.asarray(p.galaxies["id"]).astype(str) for p in plan.pointings] or [[]])
     ids = np.asarray(inputs.catalog.id)[inputs.problem.index].astype(str)
     _, last_free = region_up_s(inputs, 0.0, start, mask=~np.isin(ids, claimed), sky=sky)
-    sets = [min(block, (Time(p.extra["set_utc"], format="isot", scale="utc") - start).to_value(u.s))
-            if p.extra.get("set_utc") else block for p in plan.pointings]
+    # after the spare-time step deepened what it could, more time on the block's pointings is not
+    # in the plan: the block then ends at its last scan unless an uncovered galaxy is still up
+    deepened = s.get("spare_time", {}).get("mode") == "deepen"
+    sets = [] if deepened else [
+        min(block, (Time(p.extra["set_utc"], format="isot", scale="utc") - start).to_value(u.s))
+        if p.extra.get("set_utc") else block for p in plan.pointings]
     end = float(np.ceil(max([used] + sets + ([last_free] if np.isfinite(last_free) else []))))
     if block - end < END_EARLY_S:
         return plan
     # the longest the region stays up in a block starting any 15 min of the next 24 h
     spans = [b - a for a, b in (region_up_s(inputs, o, start, sky=sky) for o in np.arange(0.0, 86400.0, AUTO_STEP_S))]
     longest = float(np.nanmax(spans)) if np.any(np.isfinite(spans)) else last - first
-    why = ("every galaxy of the region still up is covered and the block's pointings have set"
-           if end < last - 1.0 else "the region has set")
+    why = ("the region has set" if end >= last - 1.0 else
+           "every galaxy of the region still up is covered, and the spare-time step could not deepen the "
+           "pointings still up" if deepened else
+           "every galaxy of the region still up is covered and the block's pointings have set")
     s["block_end"] = {
         "requested_s": block, "block_s": end, "returned_s": block - end, "region_up_s": last - first,
         "region_sets_s": last, "region_up_longest_s": longest,
