@@ -32,7 +32,7 @@ def sim_maps():
 
 
 def measure(event, *, n=5000, telescope="vla", band="S", calibrators=True, now="2026-12-15T11:30:00",
-            hours=7.5, start="auto"):
+            hours=7.5, start="auto", overhead=None):
     """One map's block: a dict of the figures printed by :func:`main`."""
     from piso.calibrators.select import CalibratorSettings
     from piso.catalogs.synthetic import uniform_in_volume
@@ -48,11 +48,12 @@ def measure(event, *, n=5000, telescope="vla", band="S", calibrators=True, now="
     t0 = time.perf_counter()
     st, how = resolve_start(start, inputs, now=Time(now))
     settings = ScheduleSettings(start=st, calibrators=CalibratorSettings(band=band) if calibrators else None)
+    kw = {} if overhead is None else {"pointing_overhead": overhead}
     if start == "auto":
-        plan, settings = observe_auto(inputs, "piso", settings)
+        plan, settings = observe_auto(inputs, "piso", settings, **kw)
         st = settings.start
     else:
-        plan = observe(inputs, "piso", settings)
+        plan = observe(inputs, "piso", settings, **kw)
     wall = time.perf_counter() - t0
     return row(event, plan, inputs, st, how, wall)
 
@@ -137,6 +138,8 @@ def main(argv=None):
     ap.add_argument("--no-calibrators", action="store_true")
     ap.add_argument("--now", default="2026-12-15T11:30:00", help="the 'now' from which --start auto looks")
     ap.add_argument("--start", default="auto")
+    ap.add_argument("--overhead", type=float, default=None,
+                    help="seconds per pointing in the selection's objective (default: piso's; 0: the paper's P/T)")
     ap.add_argument("--md", help="also write the table as Markdown here")
     a = ap.parse_args(argv)
     maps = a.maps or sim_maps()
@@ -145,7 +148,7 @@ def main(argv=None):
     rows = []
     for m in maps:
         r = measure(m, n=a.n, telescope=a.telescope, band=a.band, calibrators=not a.no_calibrators, now=a.now,
-                    start=a.start)
+                    start=a.start, overhead=a.overhead)
         rows.append(r)
         print(line(r), flush=True)
     if a.md:
