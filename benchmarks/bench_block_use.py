@@ -97,7 +97,8 @@ def row(event, plan, inputs, start, how, wall=0.0):
         # the requested block, what was given back (block ended when the region set), the
         # efficiency rule's cost and the auto start's move past an opening wait
         "block_h": block / 3600, "returned_h": returned / 3600,
-        "P_eff_before": float(s.get("scan_efficiency", {}).get("probability_before", s["probability"])),
+        "P_eff_before": float(s.get("scan_efficiency", {}).get(
+            "probability_first", s.get("scan_efficiency", {}).get("probability_before", s["probability"]))),
         "eff": _eff(s.get("scan_efficiency")), "moved_min": float(s.get("auto_start_moved_s", 0.0)) / 60,
     }
 
@@ -106,6 +107,10 @@ def _eff(e):
     """The efficiency rule in a few words (what it cost, or would have)."""
     if not e:
         return "off"
+    kept = [t for t in e.get("reselected", []) if t["kept"]]
+    if kept:
+        p0 = e["probability_first"]
+        return f"selected again, >= {kept[-1]['min_exposure_s']:.0f} s ({(kept[-1]['probability'] - p0) / p0:+.1%})"
     p0 = e["probability_before"]
     if not e.get("applied") and not e.get("tried"):
         return f"not needed (slews {e.get('slew_share', 0):.0%})" if "slew_share" in e else "off"

@@ -22,7 +22,7 @@ from .deadlines import block_windows
 from .planner import METHODS, Problem, plan_piso, plan_ranked
 
 __all__ = ["PlanRequest", "Inputs", "prepare", "run", "observe", "resolve_start", "observable_probability",
-           "start_lead_s", "observe_auto", "opening_wait_s",
+           "start_lead_s", "observe_auto", "opening_wait_s", "block_use",
            "make_plans",
            "example_paths", "footprint_probability"]
 
@@ -690,7 +690,83 @@ def observe_auto(inputs, method, settings, *, efficiency=None, end_early=True, *
             kept = (plan2, later)
     if end_early:
         end_block_early(kept[0], inputs, kept[1].start)
+    if kwargs["efficiency"] > 0 and method == "piso":
+        kept = _reselect_longer(inputs, method, kept, kwargs, end_early)
     return kept
+
+
+def block_use(summary):
+    """Share of a scheduled block (``budget_s``, as it ended) on source or calibrators (with set-up)."""
+    s = summary
+    block = float(s.get("budget_s", 0.0))
+    on = float(s.get("total_exposure_s", 0.0)) + float(s.get("total_calibrator_s", 0.0)) + float(s.get("setup_s", 0.0))
+    return on / block if block > 0 else 0.0
+
+
+RESELECT_FACTORS = (1.5, 2.0)
+"""Shortest exposures (x the request's) with which :func:`_reselect_longer` selects again, in turn."""
+
+
+def _reselect_longer(inputs, method, kept, kwargs, end_early):
+    """The efficiency rule by selection: a slew-bound block short of ``efficiency`` on source or
+    calibrators is planned again with a longer shortest exposure (the
+    beams then claim what that time reaches, rather than keeping the galaxies of a shorter
+    pointing made longer), with the shortest exposures of :data:`RESELECT_FACTORS` in turn
+    until the share is reached. A new block is kept if it
+    reaches the share, or is no worse in share and probability, and keeps at least
+    ``1 - EFFICIENCY_MAX_LOSS`` of the probability of the first block before any efficiency rule;
+    ``summary["scan_efficiency"]["reselected"]`` reports each try."""
+    import dataclasses
+
+    from .observing.fill import EFFICIENCY_MAX_LOSS
+
+    e = float(kwargs["efficiency"])
+    plan, settings = kept
+    s = plan.summary
+    p_ref = float(s.get("scan_efficiency", {}).get("probability_before", plan.probability))
+    tries, first = [], plan
+    tmin = float(inputs.exposure.minimum_s)
+    for factor in RESELECT_FACTORS:
+        use = block_use(plan.summary)
+        block = float(plan.summary.get("budget_s", 0.0))
+        if use >= e or not plan.scans or float(plan.summary.get("total_slew_s", 0.0)) <= (1.0 - e) * block:
+            break  # the share is reached, or the slews are not what keeps the block from it
+        floor = float(np.ceil(factor * tmin))
+        req = dataclasses.replace(inputs.request, min_exposure=floor * u.s)
+        exposure = dataclasses.replace(inputs.exposure, minimum=floor * u.s)
+        longer = dataclasses.replace(inputs, request=req, exposure=exposure,
+                                     search=dataclasses.replace(inputs.search, exposure=exposure))
+        got = observe(longer, method, settings, **kwargs)
+        got.summary["auto_start_moved_s"] = plan.summary.get("auto_start_moved_s", 0.0)
+        if end_early:
+            end_block_early(got, inputs, settings.start)
+        u2, p2 = block_use(got.summary), float(got.probability)
+        ok = p2 >= (1.0 - EFFICIENCY_MAX_LOSS) * p_ref - 1e-12 and (
+            (u2 >= e and u2 > use) or (u2 >= use and p2 >= plan.probability))
+        tries.append({"min_exposure_s": floor, "probability": p2, "block_use": u2, "kept": bool(ok)})
+        if ok:
+            plan = got
+        if p2 < (1.0 - EFFICIENCY_MAX_LOSS) * p_ref:
+            break  # a longer shortest exposure only costs more
+    if not tries:
+        return kept
+    best = plan
+    info = best.summary.setdefault("scan_efficiency", {})
+    info["reselected"] = tries
+    info["probability_first"] = p_ref  # the first block's, before any efficiency rule
+    kept_try = [t for t in tries if t["kept"]]
+    if kept_try:
+        t = kept_try[-1]
+        info["note"] = (f"selected again with pointings of >= {t['min_exposure_s']:.0f} s: block use "
+                        f"{block_use(first.summary):.1%} -> {t['block_use']:.1%}, probability {p_ref:.4f} -> "
+                        f"{t['probability']:.4f} ({(t['probability'] - p_ref) / p_ref:+.1%}) against the block "
+                        "without the efficiency rule" if p_ref > 0 else "selected again with longer pointings")
+    else:
+        t = tries[0]
+        info["reselect_note"] = (f"a selection with pointings of >= {t['min_exposure_s']:.0f} s would use "
+                                 f"{t['block_use']:.1%} of the block at probability {t['probability']:.4f} "
+                                 f"(before the efficiency rule {p_ref:.4f}): not kept")
+    return best, settings
 
 
 END_EARLY_S = 300.0
