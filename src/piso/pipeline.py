@@ -754,6 +754,7 @@ def _reselect_longer(inputs, method, kept, kwargs, end_early):
     info = best.summary.setdefault("scan_efficiency", {})
     info["reselected"] = tries
     info["probability_first"] = p_ref  # the first block's, before any efficiency rule
+    info["block_use_first"] = block_use(first.summary)
     kept_try = [t for t in tries if t["kept"]]
     if kept_try:
         t = kept_try[-1]

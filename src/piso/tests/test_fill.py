@@ -150,9 +150,10 @@ def _inside_dec(inputs):
 
 def test_auto_block_ends_when_the_region_sets(shared_data, tmp_path):
     """#24's region is up ~6 h a day at the VLA: no 7.5 h block keeps it up. The auto block ends
-    when its last galaxy sets and says so: block length = requested - given back, the scans end
-    inside it, and by astropy's AltAz no galaxy of the region is above the elevation limit from
-    then to the requested end; the longest time the region is up from any start of the next
+    at its last scan (or when its last galaxy sets) and says so: block length = requested - given
+    back, the scans end inside it, and by astropy's AltAz no galaxy the block left uncovered is
+    above the elevation limit from then to the requested end (the block use recomputed from the
+    scans over the block as it ended); the longest time the region is up from any start of the next
     24 h (brute force on AltAz, 10 min steps) is what the summary reports, and short of 7.5 h."""
     inputs, sett, plan = _block(shared_data, 24, 1000)
     s = plan.summary
@@ -181,8 +182,16 @@ def test_auto_block_ends_when_the_region_sets(shared_data, tmp_path):
     inside = _inside_dec(inputs)
     after = dt > s["budget_s"] + 60.0
     assert after.any()
-    up_after = (alt[after] > lim) & inside
-    assert inputs.problem.prob[up_after.any(axis=0)].sum() <= 1e-3 * inputs.problem.prob.sum()
+    up_after = ((alt[after] > lim) & inside).any(axis=0)
+    # the block ends at its last scan (the spare-time step deepened what it could): what is still
+    # up after it is only galaxies the block covered, none it left uncovered
+    claimed = np.isin(np.asarray(inputs.catalog.id)[inputs.problem.index].astype(str),
+                      np.concatenate([np.asarray(p.galaxies["id"]).astype(str) for p in plan.pointings]))
+    assert inputs.problem.prob[up_after & ~claimed].sum() <= 1e-3 * inputs.problem.prob.sum()
+    last_scan = max((Time(x.stop_utc) - sett.start).to_value(u.s) for x in plan.scans)
+    assert s["budget_s"] == pytest.approx(np.ceil(last_scan), abs=1.0) or inputs.problem.prob[up_after].sum() <= \
+        1e-3 * inputs.problem.prob.sum()
+    assert _use(plan) == pytest.approx(_use_from_scans(plan))
     # the region's span (first rise to last set, any galaxy) for each start in the next 24 h
     alt, dt = _altitudes(inputs, sett.start, 24 + 7.5, 600.0)
     up = ((alt > lim) & inside).any(axis=1)
@@ -377,3 +386,40 @@ def test_efficiency_rule_invariants(rows, slew_s, fill):
     assert got.probability >= (1 - EFFICIENCY_MAX_LOSS) * plan.probability - 1e-12
     assert got.summary["total_exposure_s"] > plan.summary["total_exposure_s"]
     assert info["probability_after"] == pytest.approx(got.probability)
+
+
+def test_efficiency_rule_by_selection_on_a_slew_bound_mosaic(shared_data):
+    """#30 with --start auto (a mosaic of short scans, slews > 10 % of the block): the block is
+    selected again with a longer shortest exposure and then has >= 90 % of the block on source or
+    calibrators (more than the first block), recomputed from the scans, at most
+    EFFICIENCY_MAX_LOSS of the probability of the first block (before any efficiency rule) given
+    up; every pointing is at least that exposure, the summary's settings say so, and the block is
+    whole, reached and inside its budget."""
+    from piso.calibrators.select import CalibratorSettings
+    from piso.catalogs.synthetic import uniform_in_volume
+    from piso.localization import Localization
+    from piso.observing.fill import EFFICIENCY_MAX_LOSS
+    from piso.pipeline import PlanRequest, block_use, observe_auto, prepare, resolve_start
+    from piso.schedule import ScheduleSettings
+
+    path = shared_data / "simulated" / "bns_hlv_design_30.multiorder.fits.gz"
+    if not path.exists():
+        pytest.skip("map missing")
+    inputs = prepare(PlanRequest(skymap=str(path), catalog=uniform_in_volume(Localization.read(path), 5000, seed=1),
+                                 time_budget=7.5 * u.h))
+    start, _ = resolve_start("auto", inputs, now=NOW)
+    plan, sett = observe_auto(inputs, "piso", ScheduleSettings(start=start, calibrators=CalibratorSettings(band="S")))
+    s = plan.summary
+    eff = s["scan_efficiency"]
+    kept = [t for t in eff["reselected"] if t["kept"]]
+    assert kept, eff["reselected"]
+    floor = kept[-1]["min_exposure_s"]
+    assert floor > inputs.exposure.minimum_s
+    _check_block(plan, sett.start, s["budget_s"])
+    assert all(p.exposure_s >= floor for p in plan.pointings)
+    assert s["settings"]["min_exposure_s"] == pytest.approx(floor)
+    assert _use_from_scans(plan) == pytest.approx(block_use(s))
+    assert block_use(s) >= 0.9 and block_use(s) > eff["block_use_first"]
+    assert kept[-1]["block_use"] == pytest.approx(block_use(s))
+    assert plan.probability == pytest.approx(kept[-1]["probability"])
+    assert plan.probability >= (1 - EFFICIENCY_MAX_LOSS) * eff["probability_first"]
