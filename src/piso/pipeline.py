@@ -524,7 +524,7 @@ REPLAN_MIN_STEP = 0.02
 
 
 def observe(inputs: Inputs, method, settings, *, iterations=4, spare_time="deepen", efficiency=0.0,
-            pointing_overhead=None) -> Plan:
+            pointing_overhead=0.0) -> Plan:
     """Plan and schedule one block: only observable galaxies, overheads inside the budget.
 
     Galaxies that cannot be observed at all in the block (declination limit, never
@@ -545,8 +545,8 @@ def observe(inputs: Inputs, method, settings, *, iterations=4, spare_time="deepe
 
     ``pointing_overhead`` (s): what a pointing costs the block besides its exposure, in the
     PISO objective (:attr:`piso.placement.BeamSearch.overhead_s`; the ranked methods do not
-    score beams); default (None): the
-    selection's slew allowance (:func:`selection_overhead_s`) when slews count in the block.
+    score beams); default 0: the paper's P/T; None: the selection's slew allowance
+    (:func:`selection_overhead_s`), what :func:`observe_auto` uses.
     """
     import dataclasses
 
@@ -660,8 +660,11 @@ def observe_auto(inputs, method, settings, *, efficiency=None, end_early=True, *
     calibrators nor the set-up and flux scans; when the block it gives still waits at least
     ``START_WAIT_S`` before its first target, the block starts that much later (whole minutes)
     and the later block is kept if it covers at least 99 % of the probability with more time
-    on source or calibrators. The efficiency rule is on (``efficiency``, default
-    :data:`piso.observing.fill.SCAN_EFFICIENCY`; 0: off). With ``end_early``, a block whose
+    on source or calibrators. The selection counts each pointing's slew allowance in its
+    objective (``pointing_overhead`` of :func:`observe`, default here None: the allowance).
+    The efficiency rule is on (``efficiency``, default
+    :data:`piso.observing.fill.SCAN_EFFICIENCY`; 0: off), then by selection when the block
+    is still short of it (:func:`_reselect_longer`). With ``end_early``, a block whose
     region has set before its end ends then (:func:`end_block_early`): the rest is given back
     to the observatory, in ``summary["block_end"]``. Returns ``(plan, settings)`` (the settings
     of the block kept); ``summary["auto_start_moved_s"]`` says by how much it moved.
@@ -673,6 +676,7 @@ def observe_auto(inputs, method, settings, *, efficiency=None, end_early=True, *
     from .observing.fill import SCAN_EFFICIENCY
 
     kwargs["efficiency"] = SCAN_EFFICIENCY if efficiency is None else float(efficiency)
+    kwargs.setdefault("pointing_overhead", None)  # the selection counts each pointing's slew allowance
     plan = observe(inputs, method, settings, **kwargs)
     plan.summary["auto_start_moved_s"] = 0.0
     wait = 60.0 * np.floor(opening_wait_s(plan) / 60.0)
