@@ -520,30 +520,59 @@ def resolve_start(text, inputs, *, now=None):
 REPLAN_MIN_GAIN = 0.005
 """A re-plan round that gains less than this share of probability over the best before it ..."""
 REPLAN_MIN_STEP = 0.02
-"""... and whose next budget moves by less than this share of the block ends the rounds."""
+"""... and whose next budget moves by less than this share of the block ends the rounds; a block
+that fitted re-plans only when it left more than this share of the block free."""
+
+
+def _measured(allow, s, n_pointings):
+    """The allowances a schedule's summary ``s`` shows: what its block spent besides exposure and
+    waits, beyond the once-per-block allowance, spread over its pointings in the proportion of
+    ``allow`` (per pointing, per second of exposure)."""
+    from .deadlines import Allowances
+
+    exposure = float(s.get("total_exposure_s", 0.0))
+    spent = float(s.get("block_used_s", 0.0)) - exposure - float(s.get("idle_s", 0.0)) - allow.fixed_s
+    if not s.get("slew_in_budget", True):
+        spent -= float(s.get("total_slew_s", 0.0))
+    est = n_pointings * allow.per_pointing_s + exposure * allow.share
+    if n_pointings == 0 or spent <= 0:
+        return allow
+    if est <= 0:
+        return Allowances(spent / n_pointings, 0.0, allow.fixed_s, allow.exposure_s, n_pointings, allow.detail)
+    f = spent / est
+    return Allowances(allow.per_pointing_s * f, allow.share * f, allow.fixed_s, allow.exposure_s, n_pointings,
+                      allow.detail)
 
 
 def observe(inputs: Inputs, method, settings, *, iterations=4, spare_time="deepen", efficiency=0.0) -> Plan:
     """Plan and schedule one block: only observable galaxies, overheads inside the budget.
 
     Galaxies that cannot be observed at all in the block (declination limit, never
-    above the elevation limit, Sun) are removed first. Then the plan is made and
+    above the elevation limit, Sun) are removed first. The overheads the block will spend
+    besides exposure (slews, calibrator visits, set-up) are estimated on a provisional plan
+    (:func:`piso.deadlines.estimate_allowances`); the selection books them in its deadline book
+    and gets the exposure the block holds with them as its budget. The plan is then
     scheduled (:func:`piso.schedule.schedule_plan`: order, calibrators, timing, and a
-    cut of whole pointings by value when the block overruns). When overheads count in
-    the budget the selection is made again with the block minus the overheads of the
-    last schedule (slews, waits, calibrators, set-up; never less than it spent on
-    targets), or, when everything fitted and the block waited or ended early, with a
-    larger budget (x1.5, at most half-way to the smallest budget that had to cut), at
-    most ``iterations`` times while that covers more probability, and not after a round
-    that gained less than ``REPLAN_MIN_GAIN`` when the next budget would move by less than
-    ``REPLAN_MIN_STEP`` of the block; every round is reported in
-    ``summary["replan_iterations"]``, the last with why the rounds stopped (``stop``). Time the block still has spare then goes
+    cut of whole pointings by value when the block overruns). Only when that schedule cut
+    pointings for the budget, or fitted but left more than ``REPLAN_MIN_STEP`` of the block
+    free while the selection had used its whole budget, is the selection made again, with the
+    allowances the schedule measured (:func:`_measured`) and the block minus the overheads of
+    the last schedule (slews, waits, calibrators, set-up; never less than it spent on
+    targets) when it cut, or a larger budget (x1.5, at most half-way to the smallest budget
+    that had to cut) when it fitted; at most ``iterations`` times while that covers more
+    probability, and not after a round that gained less than ``REPLAN_MIN_GAIN`` when the next
+    budget would move by less than ``REPLAN_MIN_STEP`` of the block; every round is reported
+    in ``summary["replan_iterations"]`` (with its allowances and the overhead per pointing it
+    measured), the last with why the rounds stopped (``stop``), and the first estimate in
+    ``summary["selection_allowances"]``. Time the block still has spare then goes
     to the pointings worth most as longer exposures (``spare_time="deepen"``, see
     :mod:`piso.observing.fill`; ``"none"``: kept free), reported in ``summary["spare_time"]``,
     after the efficiency rule when ``efficiency`` > 0 (:func:`piso.observing.fill.scan_efficiency`).
     """
     from astropy.time import TimeDelta
 
+    from .deadlines import estimate_allowances
+    from .observing.timeline import BUDGET
     from .schedule import schedule_plan
     from .visibility import observable_mask
 
@@ -556,44 +585,51 @@ def observe(inputs: Inputs, method, settings, *, iterations=4, spare_time="deepe
     sky = _galaxy_sky(inputs, settings.start)
     window, need = observable_probability(inputs, [0.0], settings.start, per_galaxy=True, sky=sky)
     ok &= window >= need
+    windows = block_windows(inputs.telescope, settings, sky, block)[ok]
+    allow = estimate_allowances(inputs.telescope, settings, pr.vec[ok], pr.prob[ok], need[ok], windows,
+                                float(inputs.beam.cut_radius_arcmin), band=inputs.request.band,
+                                cap_s=inputs.search.cap)
     sub = Problem(index=pr.index[ok], vec=pr.vec[ok], prob=pr.prob[ok], distance_mpc=pr.distance_mpc[ok],
-                  window_s=window[ok], windows=block_windows(inputs.telescope, settings, sky, block)[ok])
+                  window_s=window[ok], windows=windows.with_allowances(allow))
     unobservable = {"n_galaxies": int(np.count_nonzero(~ok)), "probability": float(pr.prob[~ok].sum())}
-    best, budget, rounds = None, block, []
-    cut_at = block  # the smallest selection budget whose schedule had to cut pointings
+    tmin = inputs.exposure.minimum_s
+    best, budget, rounds = None, float(np.floor(min(block, max(allow.exposure_s, tmin)))), []
     for _ in range(max(1, iterations)):
         plan = run(inputs, method, problem=sub, budget_s=budget)
         sched = schedule_plan(plan, inputs.telescope, settings, budget_s=block,
                               keep_order=method.startswith("ranked"))
         s = sched.summary
-        cut = bool(s.get("left_out_pointings"))
+        n_cut = int(s.get("left_out", {}).get(BUDGET, 0))
+        used_budget = float(plan.summary.get("time_used_s", 0.0)) >= budget - tmin
+        free = s.get("idle_s", 0.0) + (block - s.get("block_used_s", block))
+        a = sub.windows
+        measured = _measured(allow, s, s["n_pointings"])
         rounds.append({"selection_budget_s": float(budget), "n_selected": len(plan.pointings),
                        "n_pointings": s["n_pointings"], "probability": s["probability"],
-                       "n_cut": len(s.get("left_out_pointings", [])),
-                       "exposure_s": float(s.get("total_exposure_s", 0.0)), "idle_s": float(s.get("idle_s", 0.0))})
+                       "n_cut": len(s.get("left_out_pointings", [])), "n_cut_budget": n_cut,
+                       "exposure_s": float(s.get("total_exposure_s", 0.0)), "idle_s": float(s.get("idle_s", 0.0)),
+                       "free_s": float(free), "allowance_per_pointing_s": float(a.overhead_s),
+                       "allowance_share": float(a.overhead_share), "allowance_fixed_s": float(a.fixed_s),
+                       "measured_per_pointing_s": float(measured.per_pointing_s),
+                       "measured_share": float(measured.share)})
         if best is not None and s["probability"] <= best.summary["probability"]:
             rounds[-1]["stop"] = "no better than the best round"
             break  # this round did no better: the best stands
         gain = s["probability"] / best.summary["probability"] - 1.0 if best is not None and \
             best.summary["probability"] > 0 else np.inf
         best = sched
-        if cut:
-            cut_at = min(cut_at, budget)
-            # the block minus what this schedule spent besides exposure (slews, waits,
-            # calibrators, set-up), but never less than it spent on targets: a round does not
-            # shrink the budget below what the block can use (no cascade of ever smaller selections)
-            overhead = (s["total_slew_s"] * settings.slew_in_budget + s.get("idle_s", 0.0)
-                        + s.get("total_calibrator_s", 0.0) + s.get("setup_s", 0.0))
-            new_budget = float(np.floor(max(block - overhead, s.get("total_exposure_s", 0.0))))
-        elif s.get("idle_s", 0.0) + (block - s.get("block_used_s", block)) >= inputs.exposure.minimum_s \
-                and cut_at - budget >= 2 * inputs.exposure.minimum_s:
-            # everything fitted and the block waited or ended early: the time goes back to the
-            # selection (a larger one, at most half-way to the budget that had to cut)
-            new_budget = float(np.floor(min(1.5 * budget, 0.5 * (budget + cut_at))))
-        else:
-            rounds[-1]["stop"] = "everything fitted, no time to give back"
+        if n_cut:  # the cut by value chose what the block holds (a smaller selection did worse)
+            rounds[-1]["stop"] = "cut by value to the block"
             break
-        if abs(new_budget - budget) < inputs.exposure.minimum_s or new_budget < inputs.exposure.minimum_s:
+        if free > REPLAN_MIN_STEP * block and used_budget and block - budget >= 2 * tmin:
+            # everything fitted, the selection spent its budget and the block has time free: the
+            # time goes back to the selection (a larger one, at most half-way to the block)
+            new_budget = float(np.floor(min(1.5 * budget, 0.5 * (budget + block))))
+        else:
+            rounds[-1]["stop"] = "everything fitted" + ("" if free > REPLAN_MIN_STEP * block else
+                                                        ", little time free")
+            break
+        if abs(new_budget - budget) < tmin or new_budget < tmin:
             rounds[-1]["stop"] = "the next budget is the same"
             break
         if gain < REPLAN_MIN_GAIN and abs(new_budget - budget) < REPLAN_MIN_STEP * block:
@@ -601,11 +637,15 @@ def observe(inputs: Inputs, method, settings, *, iterations=4, spare_time="deepe
             rounds[-1]["stop"] = "converged"
             break
         budget = new_budget
+        sub.windows = sub.windows.with_allowances(measured)  # fitted with time free: the measured allowances
     else:
         rounds[-1]["stop"] = "most rounds"
     s = best.summary
     s["unobservable_galaxies"] = unobservable
     s["replan_iterations"] = rounds
+    s["selection_allowances"] = {"per_pointing_s": allow.per_pointing_s, "share": allow.share,
+                                 "fixed_s": allow.fixed_s, "exposure_s": allow.exposure_s,
+                                 "n_pointings": allow.n_pointings, **(allow.detail or {})}
     s["region_probability_up"] = float(pr.prob[ok].sum())
     s["footprint_probability_2d"] = footprint_probability(
         inputs.localization, [p.ra_deg for p in best.pointings], [p.dec_deg for p in best.pointings],

@@ -176,17 +176,17 @@ def test_replan_rounds_stop_with_a_reason_and_repeat_themselves():
     and the same block twice (the ordering's effort, not the clock, bounds it)."""
     from piso.pipeline import REPLAN_MIN_GAIN, PlanRequest, example_paths, observe, prepare
 
-    # a 25 min block with calibrators: the first selection overruns, a second round fits
+    # a 25 min block with calibrators: the selection books the overheads it will cause
     inputs = prepare(PlanRequest(*example_paths(), time_budget=25 * u.min))
     sett = ScheduleSettings(start=Time("2026-12-14T12:30:00"), calibrators=CalibratorSettings(config="D"))
     plans = [observe(inputs, "piso", sett, iterations=4, spare_time="none") for _ in range(2)]
     rounds = plans[0].summary["replan_iterations"]
-    assert 2 <= len(rounds) <= 4
-    assert rounds[1]["selection_budget_s"] < rounds[0]["selection_budget_s"]  # the overheads came off
+    assert 1 <= len(rounds) <= 4
     assert plans[0].probability == pytest.approx(max(r["probability"] for r in rounds), rel=1e-12)
     stop = rounds[-1]["stop"]
     assert stop in {"no better than the best round", "the next budget is the same", "converged",
-                    "most rounds", "everything fitted, no time to give back"}
+                    "most rounds", "everything fitted", "everything fitted, little time free",
+                    "cut by value to the block"}
     assert all("stop" not in r for r in rounds[:-1])
     if stop == "converged":
         assert len(rounds) >= 2 and rounds[-1]["probability"] < (1 + REPLAN_MIN_GAIN) * max(
