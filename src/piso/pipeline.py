@@ -553,18 +553,18 @@ def observe(inputs: Inputs, method, settings, *, iterations=4, spare_time="deepe
     (:func:`piso.deadlines.estimate_allowances`); the selection books them in its deadline book
     and gets the exposure the block holds with them as its budget. The plan is then
     scheduled (:func:`piso.schedule.schedule_plan`: order, calibrators, timing, and a
-    cut of whole pointings by value when the block overruns). Only when that schedule cut
-    pointings for the budget, or fitted but left more than ``REPLAN_MIN_STEP`` of the block
-    free while the selection had used its whole budget, is the selection made again, with the
-    allowances the schedule measured (:func:`_measured`) and the block minus the overheads of
-    the last schedule (slews, waits, calibrators, set-up; never less than it spent on
-    targets) when it cut, or a larger budget (x1.5, at most half-way to the smallest budget
-    that had to cut) when it fitted; at most ``iterations`` times while that covers more
-    probability, and not after a round that gained less than ``REPLAN_MIN_GAIN`` when the next
-    budget would move by less than ``REPLAN_MIN_STEP`` of the block; every round is reported
-    in ``summary["replan_iterations"]`` (with its allowances and the overhead per pointing it
-    measured), the last with why the rounds stopped (``stop``), and the first estimate in
-    ``summary["selection_allowances"]``. Time the block still has spare then goes
+    cut of whole pointings by value when the block overruns). A block that had to be cut is
+    kept (the cut by value chose among a few pointings more than fit; a smaller selection did
+    worse on the end-to-end cases). Only a block that fitted but left more than
+    ``REPLAN_MIN_STEP`` of the block free while the selection had spent its whole budget is
+    selected again, with a larger budget (x1.5, at most half-way to the block) and the
+    allowances that schedule measured (:func:`_measured`); at most ``iterations`` rounds
+    while that covers more probability, and not after a round that gained less than
+    ``REPLAN_MIN_GAIN`` when the next budget would move by less than ``REPLAN_MIN_STEP`` of
+    the block. Every round is reported in ``summary["replan_iterations"]`` (with its
+    allowances and the overhead per pointing it measured), the last with why the rounds
+    stopped (``stop``), and the first estimate in ``summary["selection_allowances"]``. Time
+    the block still has spare then goes
     to the pointings worth most as longer exposures (``spare_time="deepen"``, see
     :mod:`piso.observing.fill`; ``"none"``: kept free), reported in ``summary["spare_time"]``,
     after the efficiency rule when ``efficiency`` > 0 (:func:`piso.observing.fill.scan_efficiency`).
@@ -572,7 +572,7 @@ def observe(inputs: Inputs, method, settings, *, iterations=4, spare_time="deepe
     from astropy.time import TimeDelta
 
     from .deadlines import estimate_allowances
-    from .observing.timeline import BUDGET
+    from .observing.timeline import BUDGET, SETS
     from .schedule import schedule_plan
     from .visibility import observable_mask
 
@@ -594,6 +594,7 @@ def observe(inputs: Inputs, method, settings, *, iterations=4, spare_time="deepe
     unobservable = {"n_galaxies": int(np.count_nonzero(~ok)), "probability": float(pr.prob[~ok].sum())}
     tmin = inputs.exposure.minimum_s
     best, budget, rounds = None, float(np.floor(min(block, max(allow.exposure_s, tmin)))), []
+    tried_strict = False  # a round with the measured allowances after pointings set before their turn
     for _ in range(max(1, iterations)):
         plan = run(inputs, method, problem=sub, budget_s=budget)
         sched = schedule_plan(plan, inputs.telescope, settings, budget_s=block,
@@ -618,10 +619,27 @@ def observe(inputs: Inputs, method, settings, *, iterations=4, spare_time="deepe
         gain = s["probability"] / best.summary["probability"] - 1.0 if best is not None and \
             best.summary["probability"] > 0 else np.inf
         best = sched
-        if n_cut:  # the cut by value chose what the block holds (a smaller selection did worse)
+        p_of = {p.name: p.probability for p in plan.pointings}
+        lost = sum(p_of.get(x["name"], 0.0) for x in s.get("left_out_pointings", []) if x.get("reason") == SETS)
+        rounds[-1]["probability_set_before_observed"] = float(lost)
+        stricter = measured.per_pointing_s > a.overhead_s * (1 + 1e-9) or measured.share > a.overhead_share * (1 + 1e-9) \
+            or s.get("idle_s", 0.0) > 0
+        # (not when the block is full and was cut by value: a smaller selection did worse there)
+        waited = s.get("idle_s", 0.0) > REPLAN_MIN_STEP * block
+        strict = lost > REPLAN_MIN_GAIN * s["probability"] and stricter and not tried_strict and (waited or not n_cut)
+        if strict:
+            # pointings worth something set before their turn: the book's allowances were below
+            # what the schedule spent; the measured ones, and the block minus what this schedule
+            # spent besides exposure (slews, waits, calibrators, set-up) as the budget, but never
+            # less than it spent on targets
+            overhead = (s["total_slew_s"] * settings.slew_in_budget + s.get("idle_s", 0.0)
+                        + s.get("total_calibrator_s", 0.0) + s.get("setup_s", 0.0))
+            new_budget = min(budget, float(np.floor(max(block - overhead, s.get("total_exposure_s", 0.0)))))
+            tried_strict = True
+        elif n_cut:  # the cut by value chose what the block holds (a smaller selection did worse)
             rounds[-1]["stop"] = "cut by value to the block"
             break
-        if free > REPLAN_MIN_STEP * block and used_budget and block - budget >= 2 * tmin:
+        elif free > REPLAN_MIN_STEP * block and used_budget and block - budget >= 2 * tmin:
             # everything fitted, the selection spent its budget and the block has time free: the
             # time goes back to the selection (a larger one, at most half-way to the block)
             new_budget = float(np.floor(min(1.5 * budget, 0.5 * (budget + block))))
@@ -629,15 +647,15 @@ def observe(inputs: Inputs, method, settings, *, iterations=4, spare_time="deepe
             rounds[-1]["stop"] = "everything fitted" + ("" if free > REPLAN_MIN_STEP * block else
                                                         ", little time free")
             break
-        if abs(new_budget - budget) < tmin or new_budget < tmin:
+        if (abs(new_budget - budget) < tmin and not strict) or new_budget < tmin:
             rounds[-1]["stop"] = "the next budget is the same"
             break
-        if gain < REPLAN_MIN_GAIN and abs(new_budget - budget) < REPLAN_MIN_STEP * block:
+        if gain < REPLAN_MIN_GAIN and abs(new_budget - budget) < REPLAN_MIN_STEP * block and not strict:
             # converged: this round gained little and the next would move the budget little
             rounds[-1]["stop"] = "converged"
             break
         budget = new_budget
-        sub.windows = sub.windows.with_allowances(measured)  # fitted with time free: the measured allowances
+        sub.windows = sub.windows.with_allowances(measured)  # the allowances the schedule measured
     else:
         rounds[-1]["stop"] = "most rounds"
     s = best.summary
