@@ -134,7 +134,11 @@ def plan_summary(path):
     except (OSError, json.JSONDecodeError):
         return {}
     s = doc.get("summary", doc)
-    return {k: s.get(k) for k in ("n_pointings", "n_galaxies", "probability")}
+    out = {k: s.get(k) for k in ("n_pointings", "n_galaxies", "probability", "total_slew_s", "block_used_s",
+                                 "budget_s")}
+    rounds = s.get("replan_iterations") or []  # the selections observe made, and why it stopped
+    out.update(replan_rounds=len(rounds), replan_stop=rounds[-1].get("stop") if rounds else None)
+    return out
 
 
 def run_case(name, telescope, args, env, tmp):
@@ -411,7 +415,9 @@ def main(argv=None):
                       f"(runs {', '.join(f'{w:.2f}' for w in row['walls_s'])}) "
                       f"ligo.skymap {m.get('wall_s', float('nan')):.2f}/{m.get('call_s', float('nan')):.2f} s "
                       f"(cpu {m.get('cpu_s', float('nan')):.2f}) "
-                      f"ptg {row.get('n_pointings')} gal {row.get('n_galaxies')} p {row.get('probability')}"
+                      f"ptg {row.get('n_pointings')} gal {row.get('n_galaxies')} p {row.get('probability')} "
+                      f"slew {row.get('total_slew_s')} s, block {row.get('block_used_s')} of {row.get('budget_s')} s, "
+                      f"{row.get('replan_rounds')} selection(s) ({row.get('replan_stop')})"
                       f"{'  ERROR ' + row['error'] if row.get('error') else ''}", flush=True)
                 if args.json:  # after every row, so that an interrupted run keeps what it measured
                     meta["load_after"] = " ".join(f"{x:.1f}" for x in os.getloadavg()) + " (partial)"
