@@ -423,7 +423,7 @@ def estimate_allowances(telescope, settings, vec, prob, need, windows, cut_arcmi
     k = max(0, int(np.searchsorted(total, avail, side="right")) - 1)
     detail.update({"available_s": avail, "provisional_exposure_s": float(E[k])})
     budget = max(0.0, (avail - fixed - N[k] * per) / (1.0 + share))
-    return Allowances(per, share, fixed, budget, int(N[k]), detail)
+    return Allowances(float(per), float(share), float(fixed), float(budget), int(N[k]), detail)
 
 
 def _unit(ra_deg, dec_deg):
