@@ -685,12 +685,16 @@ def observe(inputs: Inputs, method, settings, *, iterations=4, spare_time="deepe
     return best.recount()
 
 
+OVERHEAD_MOVE_DEG = 0.5
+"""Move (deg, on each axis) whose slew time is what a pointing costs besides its exposure in
+PISO's objective: the nearest-neighbour order moves between close pointings (VLA S, 7.5 h:
+8.3 s of slew per pointing measured on MS190227n; this move takes 7.65 s with settle)."""
+
+
 def selection_overhead_s(telescope, settings):
     """Seconds a pointing costs a block besides its exposure, as the selection counts it: the
-    slew (with settle) of :data:`piso.deadlines.OVERHEAD_MOVE_DEG` on each axis when slews count
-    in the block (``settings.slew_in_budget``), else 0."""
-    from .deadlines import OVERHEAD_MOVE_DEG
-
+    slew (with settle) of :data:`OVERHEAD_MOVE_DEG` on each axis when slews count in the block
+    (``settings.slew_in_budget``), else 0."""
     if not getattr(settings, "slew_in_budget", True):
         return 0.0
     return float(telescope.slew_model().move_time(OVERHEAD_MOVE_DEG, OVERHEAD_MOVE_DEG))

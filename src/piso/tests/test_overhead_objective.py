@@ -95,8 +95,7 @@ def test_observe_counts_the_slew_allowance_only_when_slews_count():
     slews count in the block, and none when they do not (the paper's accounting)."""
     from astropy.time import Time
 
-    from piso.deadlines import OVERHEAD_MOVE_DEG
-    from piso.pipeline import selection_overhead_s
+    from piso.pipeline import OVERHEAD_MOVE_DEG, selection_overhead_s
     from piso.schedule import ScheduleSettings
     from piso.telescopes import get_telescope
 
