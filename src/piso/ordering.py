@@ -654,6 +654,36 @@ def nnls_order(cost, start=None, *, deadline=None, duration=None, time_cost=None
     return order, np.asarray(sorted(dropped), dtype=np.intp)
 
 
+def _due_order(dl, dur, tc):
+    """Pointings with a finite deadline, earliest first, and each one's work estimate: its
+    scan plus the mean of the three cheapest slews into it."""
+    n = dl.size
+    fin = np.isfinite(dl)
+    by_dl = np.flatnonzero(fin)[np.argsort(dl[fin], kind="stable")]
+    work = dur.copy()
+    if n > 1:
+        inc = np.where(np.eye(n, dtype=bool), np.inf, tc)
+        m = min(3, n - 1)
+        work += np.partition(inc, m - 1, axis=0)[:m].mean(axis=0)
+    return by_dl, work
+
+
+def _due_by(by_dl, alive, work, rel, dl, t, margin):
+    """The earliest deadline ``d`` whose pointings, taken together, have less than ``margin``
+    of slack from ``t`` (their work estimates between ``max(t, first rise)`` and ``d``); None
+    when every such set has room.
+
+    This is Horn's condition on the pointings still to do: those due by ``d`` must all fit
+    before ``d``; when one set is nearly full, the nearest neighbour takes from it only.
+    """
+    lk = by_dl[alive[by_dl]]
+    if lk.size == 0:
+        return None
+    room = dl[lk] - np.maximum(np.minimum.accumulate(rel[lk]), t) - np.cumsum(work[lk])
+    low = np.flatnonzero(room < margin)
+    return float(dl[lk[low[0]]]) if low.size else None
+
+
 def _nn_ls(c, start, second, timed, tc, dur, rel, dl, t0, urgency_s, local_search, deadline_at,
            neighbours, meter):
     """Nearest neighbour from ``start`` (optionally forced through ``second``), then local search."""
@@ -676,6 +706,9 @@ def _nn_ls(c, start, second, timed, tc, dur, rel, dl, t0, urgency_s, local_searc
         order.append(second)
         left[second] = False
         cur = second
+    if timed:
+        by_dl, work = _due_order(dl, dur, tc)
+        alive = np.zeros(n, bool)
     while left.any():
         cand = np.flatnonzero(left)
         if timed:
@@ -687,13 +720,21 @@ def _nn_ls(c, start, second, timed, tc, dur, rel, dl, t0, urgency_s, local_searc
                 break
             slack = dl[cand] - finish
             urgent = feas & (slack < urgency_s)
-            ready = feas & (rel[cand] <= arrive)
+            alive[:] = False
+            alive[cand[feas]] = True
+            due = _due_by(by_dl, alive, work, rel, dl, t, urgency_s)
+            pool = feas if due is None else feas & (dl[cand] <= due + 1e-9)
+            ready = pool & (rel[cand] <= arrive)
+            if due is not None and not ready.any():
+                # the pointings due are not up yet: fill the wait with what ends before they rise
+                first_up = rel[cand[pool]].min()
+                ready = feas & (rel[cand] <= arrive) & (finish <= first_up + 1e-9)
             if urgent.any():
                 k = np.flatnonzero(urgent)[np.argmin(slack[urgent])]
             elif ready.any():
                 k = np.flatnonzero(ready)[np.argmin(c[cur, cand[ready]])]
             else:
-                idx = np.flatnonzero(feas)
+                idx = np.flatnonzero(pool)
                 k = idx[np.lexsort((c[cur, cand[idx]], begin[idx]))[0]]
             t = finish[k]
         else:
