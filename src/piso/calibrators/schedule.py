@@ -204,8 +204,11 @@ def calibrator_timeline(units, idx, tel, model, antenna, start, budget, settings
         seq = list(ok_t[nnls(ok_t, sky)]) if ok_t.size else []
         ordering = "nnls+calibrators"
     else:
+        # the first target scan comes after the set-up and the opening flux scan
+        lead = float(np.ceil(cs.setup_s)) + (float(np.ceil(cs.flux_scan_s))
+                                             if fluxc and cs.flux_at in ("auto", "start", "both") else 0.0)
         seq = _clustered_order(ok_t, t_cal, pos, sky, model, all_set, all_rel, durations, P0, cs,
-                               max_seconds, budget)
+                               max_seconds, budget, lead_s=lead)
         ordering = "clustered"
     order_used = list(seq)
     seq = list(seq) + ok_fill
@@ -512,7 +515,8 @@ class _Walk:
             self.cur = (s["az_end"], s["el_end"])
 
 
-def _clustered_order(ok_t, t_cal, pos, sky, model, all_set, all_rel, dur, P0, cs, max_seconds, budget):
+def _clustered_order(ok_t, t_cal, pos, sky, model, all_set, all_rel, dur, P0, cs, max_seconds, budget,
+                     lead_s=0.0):
     """Targets grouped by phase calibrator; groups by NNLS (deadline: earliest set);
     an NNLS open path inside each group.
 
@@ -558,18 +562,24 @@ def _clustered_order(ok_t, t_cal, pos, sky, model, all_set, all_rel, dur, P0, cs
         corder = np.array([0])
         works = {cals[0]: 0.0}
     seq = []
-    t_est = 0.0
+    t_est = float(lead_s)
     for ci in corder:
         c = cals[int(ci)]
         mem = groups[c]
         if len(mem) > 1:
             nodes = np.array(mem)
-            az, el = sky(nodes, t_est)
-            tc = model.pairwise(az, el)
+            az, el = sky(np.concatenate([[P0 + c], nodes]), t_est)
+            tcc = model.pairwise(az, el)
+            tc = tcc[1:, 1:]
+            # the walk visits the calibrator every cycle: each second on a target costs
+            # (1 + share) seconds of block, share = (calibrator scan + slews there and back) / cycle
+            to_cal = float(np.median(tcc[0, 1:]))
+            share = (dur[P0 + c] + 2.0 * to_cal) / max(cs.cycle_s - to_cal, 1.0)
+            dur_g = dur[nodes] * (1.0 + share)
             s0 = int(np.flatnonzero(nodes == (lead if c == cals[lead_group] else first_of(mem)))[0])
             # set times as deadlines: a target that sets early is not left to the end of its group
-            order, dropped = nnls_order(tc, s0, deadline=np.maximum(all_set[nodes], t_est + dur[nodes]),
-                                        duration=dur[nodes], time_cost=tc, release=all_rel[nodes],
+            order, dropped = nnls_order(tc, s0, deadline=np.maximum(all_set[nodes], t_est + dur_g),
+                                        duration=dur_g, time_cost=tc, release=all_rel[nodes],
                                         t0=t_est, max_seconds=budget_share)
             order = np.concatenate([order, dropped])
             mem = [int(nodes[o]) for o in order]
