@@ -634,6 +634,15 @@ def nnls_order(cost, start=None, *, deadline=None, duration=None, time_cost=None
         order, dropped, fast = _nn_ls(c, start, second, timed, tc, dur, rel, dl, t0, urgency_s,
                                       local_search, deadline_at, neighbours, meter)
         runs.append([(len(dropped), path_cost(c, order)), order, dropped, fast])
+    if timed and min(r[0][0] for r in runs) > 0:
+        # the nearest neighbour lost pointings to their deadlines: the earliest-deadline-first
+        # order from the same start competes (with its local search), so no pointing is lost
+        # that the EDF order keeps
+        edf, edf_dropped = _edf(start, tc, dur, rel, dl, t0)
+        if len(edf_dropped) < min(r[0][0] for r in runs):
+            order, dropped, fast = _nn_ls(c, start, None, timed, tc, dur, rel, dl, t0, urgency_s, local_search,
+                                          deadline_at, neighbours, meter, initial=(edf, edf_dropped))
+            runs.append([(len(dropped), path_cost(c, order)), order, dropped, fast])
     done = set()
     for run in sorted(runs, key=lambda r: r[0]):
         fast = run[3]
@@ -684,9 +693,33 @@ def _due_by(by_dl, alive, work, rel, dl, t, margin):
     return float(dl[lk[low[0]]]) if low.size else None
 
 
+def _edf(start, tc, dur, rel, dl, t0):
+    """Earliest deadline first from ``start``: ``(order, dropped)``, a pointing that would end
+    after its deadline where it comes is skipped (dropped)."""
+    n = tc.shape[0]
+    rest = [k for k in np.lexsort((rel, dl)).tolist() if k != start]
+    order, dropped = [start], []
+    t, cur = max(t0, rel[start]) + dur[start], start
+    for k in rest:
+        f = max(t + tc[cur, k], rel[k]) + dur[k]
+        if f <= dl[k] + 1e-9:
+            order.append(k)
+            t, cur = f, k
+        else:
+            dropped.append(k)
+    assert len(order) + len(dropped) == n
+    return np.asarray(order, dtype=np.intp), dropped
+
+
 def _nn_ls(c, start, second, timed, tc, dur, rel, dl, t0, urgency_s, local_search, deadline_at,
-           neighbours, meter):
-    """Nearest neighbour from ``start`` (optionally forced through ``second``), then local search."""
+           neighbours, meter, initial=None):
+    """Nearest neighbour from ``start`` (optionally forced through ``second``), then local search;
+    ``initial``: ``(order, dropped)`` to start the local search from instead."""
+    if initial is not None:
+        order, dropped = np.asarray(initial[0], dtype=np.intp), list(initial[1])
+        if dropped:
+            order, dropped = _insert_dropped(order, dropped, c, tc, dur, rel, dl, t0, deadline_at)
+        return _ls(order, dropped, c, timed, tc, dur, rel, dl, t0, local_search, deadline_at, neighbours, meter)
     n = c.shape[0]
     order = [start]
     left = np.ones(n, bool)
@@ -746,8 +779,11 @@ def _nn_ls(c, start, second, timed, tc, dur, rel, dl, t0, urgency_s, local_searc
     dropped = list(np.flatnonzero(left))
     if dropped:
         order, dropped = _insert_dropped(order, dropped, c, tc, dur, rel, dl, t0, deadline_at)
+    return _ls(order, dropped, c, timed, tc, dur, rel, dl, t0, local_search, deadline_at, neighbours, meter)
 
-    # --- local search
+
+def _ls(order, dropped, c, timed, tc, dur, rel, dl, t0, local_search, deadline_at, neighbours, meter):
+    """The local search of a feasible path (step 3): ``(order, dropped, fast)``."""
     if local_search != "none" and order.size > 2:
         m = order.size
         scale = float(np.abs(c[order[:-1], order[1:]]).sum()) or 1.0
