@@ -55,12 +55,6 @@ S190814bv and GW190814 as measured before the give-back of the cut; ~14 min toge
 suite ~35 min of one core): run by default, as every other map; ``PISO_QUICK_MAPS=1`` skips them
 in a quick local run."""
 NOT_MONOTONIC = {
-    "MS220722v_bayestar.multiorder.fits": "known, in the order (not the selection): the 12 h selection "
-    "is observable before it sets by earliest-deadline-first (setting by 10 h: 8.3 h of exposure and "
-    "slews), but the nearest-neighbour order serves the region up all block first and 118 pointings "
-    "that rise at 0.8 h and set at 5-10 h 'set before they can be observed' (the block ends at 10.2 h): "
-    "P 0.2224 / 0.3231 / 0.4133 / 0.3846 at 2 / 4 / 7.5 / 12 h (main 66af4d9: 0.2178 / 0.3175 / 0.4118 / "
-    "0.4170); ordering.nnls_order with urgency_s = 4 h gives 0.470 in 12 h",
     **{name: "known, flaky, in the schedule (also on main 66af4d9): some 12 h schedules of the first "
        "round wait for hours (a 41 786 s wait for a pointing rising 11.6 h into the block) and keep a "
        f"few dozen of ~500 pointings; {figures}"
@@ -72,7 +66,9 @@ NOT_MONOTONIC = {
 """Maps where a longer block was measured to cover less (reported; xfail only while it does).
 MS181101ab, MS190227n, S200225q and S230522a are no longer here: since the selection keeps its
 beams observable before they set (:mod:`piso.deadlines`) they grow with the budget (before: 12 h
-covered less than 7.5 h on each)."""
+covered less than 7.5 h on each). MS220722v neither: since the order takes from the pointings due
+together when their set is nearly full (:func:`piso.ordering.nnls_order`) its 12 h block keeps
+the field that rises at 0.8 h (before: P 0.2224 / 0.3231 / 0.4133 / 0.3846 at 2 / 4 / 7.5 / 12 h)."""
 NOT_MONOTONIC["GW190814_PublicationSamples.multiorder.fits"] = (
     "known, in selection (not the cut), seen once the heavy maps run by default; measured identical on "
     "66af4d9 and before the deadline book (VLA S, no calibrators): P 0.0724 / 0.1312 / 0.2082 / 0.2011 at "
