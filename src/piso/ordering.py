@@ -26,6 +26,15 @@ Algorithm (:func:`nnls_order`)
       ``cost``;
    c. else (all need waiting) the one that can start earliest.
 
+   **Due together** (Horn's condition on what is left): the pointings due by a
+   deadline ``d`` must all be done between ``max(now, the first of them rises)``
+   and ``d``. Each pointing's work is its scan plus the mean of its three
+   cheapest slews in; when the pointings due by some ``d`` leave less than
+   ``urgency_s`` of that interval free, b and c choose only among those due by
+   the earliest such ``d`` (a wait for them is filled only with scans that end
+   before the first of them rises). So a field up all block does not take the
+   time a field that rises later and sets sooner needs (MS220722v, 12 h).
+
    What is left when no unvisited pointing is feasible is tried again by
    cheapest feasible insertion anywhere in the path; what still does not fit
    is returned in ``dropped``.
@@ -61,6 +70,11 @@ Algorithm (:func:`nnls_order`)
    ``effort`` is spent. The random stream of a run depends only on its
    starting path, so the result does not depend on the other restarts. The
    path with the fewest dropped pointings, then the lowest cost, is returned.
+6. **Earliest deadline first as a fallback**: when every restart dropped
+   pointings, the earliest-deadline-first order from the same start (a pointing
+   that would end late where it comes is skipped, then inserted where it fits)
+   competes too, after its local search (which keeps every deadline). So no
+   pointing is lost to its deadline when the EDF order keeps it.
 
 **Effort, not time**: the local search of step 3 runs to its local optimum; the
 iterated local search of step 5 (all restarts together) stops after ``effort`` work units (default ``EFFORT_PER_POINT`` = 10 per pointing; a unit is

@@ -11,7 +11,10 @@ With :attr:`piso.schedule.ScheduleSettings.calibrators` set, a block is::
 * **Order** (``ordering="clustered"``, calibrator-aware): the targets are grouped by
   calibrator; the groups are ordered by NNLS on the calibrators' positions with the
   groups' earliest set time as deadline (the group that sets first goes first); inside
-  a group the targets follow an NNLS open path that starts at the calibrator.
+  a group the targets follow an NNLS open path that starts at the calibrator, timed from
+  after the set-up and opening flux scan with each target second costing the group's
+  calibrator share of a cycle too (its scan and the slews there and back), so that the
+  deadlines the order keeps are those of the walk.
   ``ordering="global"``: the calibrator-blind NNLS order of all targets, with the
   visits inserted as the walk below needs them (what "bolting calibrators on" gives).
 * **Walk**: scans are timed one by one with the same slew model, cable wrap and
