@@ -26,6 +26,15 @@ Algorithm (:func:`nnls_order`)
       ``cost``;
    c. else (all need waiting) the one that can start earliest.
 
+   **Due together** (Horn's condition on what is left): the pointings due by a
+   deadline ``d`` must all be done between ``max(now, the first of them rises)``
+   and ``d``. Each pointing's work is its scan plus the mean of its three
+   cheapest slews in; when the pointings due by some ``d`` leave less than
+   ``urgency_s`` of that interval free, b and c choose only among those due by
+   the earliest such ``d`` (a wait for them is filled only with scans that end
+   before the first of them rises). So a field up all block does not take the
+   time a field that rises later and sets sooner needs (MS220722v, 12 h).
+
    What is left when no unvisited pointing is feasible is tried again by
    cheapest feasible insertion anywhere in the path; what still does not fit
    is returned in ``dropped``.
@@ -61,6 +70,11 @@ Algorithm (:func:`nnls_order`)
    ``effort`` is spent. The random stream of a run depends only on its
    starting path, so the result does not depend on the other restarts. The
    path with the fewest dropped pointings, then the lowest cost, is returned.
+6. **Earliest deadline first as a fallback**: when every restart dropped
+   pointings, the earliest-deadline-first order from the same start (a pointing
+   that would end late where it comes is skipped, then inserted where it fits)
+   competes too, after its local search (which keeps every deadline). So no
+   pointing is lost to its deadline when the EDF order keeps it.
 
 **Effort, not time**: the local search of step 3 runs to its local optimum; the
 iterated local search of step 5 (all restarts together) stops after ``effort`` work units (default ``EFFORT_PER_POINT`` = 10 per pointing; a unit is
@@ -634,6 +648,15 @@ def nnls_order(cost, start=None, *, deadline=None, duration=None, time_cost=None
         order, dropped, fast = _nn_ls(c, start, second, timed, tc, dur, rel, dl, t0, urgency_s,
                                       local_search, deadline_at, neighbours, meter)
         runs.append([(len(dropped), path_cost(c, order)), order, dropped, fast])
+    if timed and min(r[0][0] for r in runs) > 0:
+        # the nearest neighbour lost pointings to their deadlines: the earliest-deadline-first
+        # order from the same start competes (with its local search), so no pointing is lost
+        # that the EDF order keeps
+        edf, edf_dropped = _edf(start, tc, dur, rel, dl, t0)
+        if len(edf_dropped) < min(r[0][0] for r in runs):
+            order, dropped, fast = _nn_ls(c, start, None, timed, tc, dur, rel, dl, t0, urgency_s, local_search,
+                                          deadline_at, neighbours, meter, initial=(edf, edf_dropped))
+            runs.append([(len(dropped), path_cost(c, order)), order, dropped, fast])
     done = set()
     for run in sorted(runs, key=lambda r: r[0]):
         fast = run[3]
@@ -654,9 +677,63 @@ def nnls_order(cost, start=None, *, deadline=None, duration=None, time_cost=None
     return order, np.asarray(sorted(dropped), dtype=np.intp)
 
 
+def _due_order(dl, dur, tc):
+    """Pointings with a finite deadline, earliest first, and each one's work estimate: its
+    scan plus the mean of the three cheapest slews into it."""
+    n = dl.size
+    fin = np.isfinite(dl)
+    by_dl = np.flatnonzero(fin)[np.argsort(dl[fin], kind="stable")]
+    work = dur.copy()
+    if n > 1:
+        inc = np.where(np.eye(n, dtype=bool), np.inf, tc)
+        m = min(3, n - 1)
+        work += np.partition(inc, m - 1, axis=0)[:m].mean(axis=0)
+    return by_dl, work
+
+
+def _due_by(by_dl, alive, work, rel, dl, t, margin):
+    """The earliest deadline ``d`` whose pointings, taken together, have less than ``margin``
+    of slack from ``t`` (their work estimates between ``max(t, first rise)`` and ``d``); None
+    when every such set has room.
+
+    This is Horn's condition on the pointings still to do: those due by ``d`` must all fit
+    before ``d``; when one set is nearly full, the nearest neighbour takes from it only.
+    """
+    lk = by_dl[alive[by_dl]]
+    if lk.size == 0:
+        return None
+    room = dl[lk] - np.maximum(np.minimum.accumulate(rel[lk]), t) - np.cumsum(work[lk])
+    low = np.flatnonzero(room < margin)
+    return float(dl[lk[low[0]]]) if low.size else None
+
+
+def _edf(start, tc, dur, rel, dl, t0):
+    """Earliest deadline first from ``start``: ``(order, dropped)``, a pointing that would end
+    after its deadline where it comes is skipped (dropped)."""
+    n = tc.shape[0]
+    rest = [k for k in np.lexsort((rel, dl)).tolist() if k != start]
+    order, dropped = [start], []
+    t, cur = max(t0, rel[start]) + dur[start], start
+    for k in rest:
+        f = max(t + tc[cur, k], rel[k]) + dur[k]
+        if f <= dl[k] + 1e-9:
+            order.append(k)
+            t, cur = f, k
+        else:
+            dropped.append(k)
+    assert len(order) + len(dropped) == n
+    return np.asarray(order, dtype=np.intp), dropped
+
+
 def _nn_ls(c, start, second, timed, tc, dur, rel, dl, t0, urgency_s, local_search, deadline_at,
-           neighbours, meter):
-    """Nearest neighbour from ``start`` (optionally forced through ``second``), then local search."""
+           neighbours, meter, initial=None):
+    """Nearest neighbour from ``start`` (optionally forced through ``second``), then local search;
+    ``initial``: ``(order, dropped)`` to start the local search from instead."""
+    if initial is not None:
+        order, dropped = np.asarray(initial[0], dtype=np.intp), list(initial[1])
+        if dropped:
+            order, dropped = _insert_dropped(order, dropped, c, tc, dur, rel, dl, t0, deadline_at)
+        return _ls(order, dropped, c, timed, tc, dur, rel, dl, t0, local_search, deadline_at, neighbours, meter)
     n = c.shape[0]
     order = [start]
     left = np.ones(n, bool)
@@ -676,6 +753,9 @@ def _nn_ls(c, start, second, timed, tc, dur, rel, dl, t0, urgency_s, local_searc
         order.append(second)
         left[second] = False
         cur = second
+    if timed:
+        by_dl, work = _due_order(dl, dur, tc)
+        alive = np.zeros(n, bool)
     while left.any():
         cand = np.flatnonzero(left)
         if timed:
@@ -687,13 +767,21 @@ def _nn_ls(c, start, second, timed, tc, dur, rel, dl, t0, urgency_s, local_searc
                 break
             slack = dl[cand] - finish
             urgent = feas & (slack < urgency_s)
-            ready = feas & (rel[cand] <= arrive)
+            alive[:] = False
+            alive[cand[feas]] = True
+            due = _due_by(by_dl, alive, work, rel, dl, t, urgency_s)
+            pool = feas if due is None else feas & (dl[cand] <= due + 1e-9)
+            ready = pool & (rel[cand] <= arrive)
+            if due is not None and not ready.any():
+                # the pointings due are not up yet: fill the wait with what ends before they rise
+                first_up = rel[cand[pool]].min()
+                ready = feas & (rel[cand] <= arrive) & (finish <= first_up + 1e-9)
             if urgent.any():
                 k = np.flatnonzero(urgent)[np.argmin(slack[urgent])]
             elif ready.any():
                 k = np.flatnonzero(ready)[np.argmin(c[cur, cand[ready]])]
             else:
-                idx = np.flatnonzero(feas)
+                idx = np.flatnonzero(pool)
                 k = idx[np.lexsort((c[cur, cand[idx]], begin[idx]))[0]]
             t = finish[k]
         else:
@@ -705,8 +793,11 @@ def _nn_ls(c, start, second, timed, tc, dur, rel, dl, t0, urgency_s, local_searc
     dropped = list(np.flatnonzero(left))
     if dropped:
         order, dropped = _insert_dropped(order, dropped, c, tc, dur, rel, dl, t0, deadline_at)
+    return _ls(order, dropped, c, timed, tc, dur, rel, dl, t0, local_search, deadline_at, neighbours, meter)
 
-    # --- local search
+
+def _ls(order, dropped, c, timed, tc, dur, rel, dl, t0, local_search, deadline_at, neighbours, meter):
+    """The local search of a feasible path (step 3): ``(order, dropped, fast)``."""
     if local_search != "none" and order.size > 2:
         m = order.size
         scale = float(np.abs(c[order[:-1], order[1:]]).sum()) or 1.0
