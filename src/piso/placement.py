@@ -40,6 +40,9 @@ __all__ = ["BeamSearch", "PlacedBeam", "OBJECTIVES", "CLAIMS", "radec_to_vec", "
 OBJECTIVES = ("rate", "rate-unweighted", "probability")
 CLAIMS = ("all", "best")
 _ARCMIN = np.pi / (180 * 60)
+SORT_PRUNING = True
+"""Leave out of the search's sort the slow galaxies that cannot end a best claim (exact; see
+:meth:`BeamSearch._score_theta2`). False: sort them all (the reference for the tests)."""
 
 
 def whole_seconds(t):
@@ -175,12 +178,20 @@ class BeamSearch:
         theta2 = chord2 * (1 + chord2 / 12) / _ARCMIN**2
         return self._score_theta2(theta2, nb_ok, tau[nb], prob[nb], caps)
 
-    def _score_theta2(self, theta2, nb_ok, tau_nb, p_nb, caps):
+    def _score_theta2(self, theta2, nb_ok, tau_nb, p_nb, caps, floor=None, valid=None):
         r"""Score from squared offsets (B,M,N) in arcmin^2 of each neighbour from each centre.
 
         Only the pairs inside the cut are kept, in flat arrays (row = centre). A claim
         of the galaxies needing at most :math:`T_\mathrm{min}` costs :math:`T_\mathrm{min}`
         whatever their order, so only the slower ones are sorted by time (with ``best``).
+
+        With ``best``, a slow galaxy can end the best claim of its centre only if the objective
+        of all the centre's probability at its time reaches a score known to be reachable (the
+        objective rises with the probability), so the later galaxies are not sorted (with
+        :data:`SORT_PRUNING`). That score is the centre's own quick claim; with ``floor`` (B,)
+        given, also ``floor`` and the best quick claim of the candidate's ``valid`` (B,M) centres:
+        the caller then uses only each candidate's best centre among its valid ones, and only if
+        it reaches ``floor``; the scores and times of the other centres may come out lower.
         """
         B, M, N = theta2.shape
         R = B * M
@@ -210,8 +221,23 @@ class BeamSearch:
         score = np.where(P0 > 0, self._objective(P0, np.full(R, self.tmin)), -np.inf)
         thr = np.where(P0 > 0, self.tmin, np.inf)
         slow = ~quick
-        if slow.any():
-            rs, ts, ps = row[slow], tt[slow], pw[slow]
+        rs, ts, ps = row[slow], tt[slow], pw[slow]
+        if SORT_PRUNING and rs.size:
+            # the score reachable by each centre (its quick claim), or by its candidate
+            known = score
+            if floor is not None:
+                ok = np.ones((B, M), bool) if valid is None else valid
+                cand = np.maximum(np.where(ok, score.reshape(B, M), -np.inf).max(axis=1), floor)
+                known = np.maximum(score, np.repeat(cand, M))
+            Pall = P0 + np.bincount(rs, weights=ps, minlength=R)
+            # a galaxy is kept if it, or a later one of its centre (rs is non-decreasing), can end
+            # a claim that reaches that score
+            can = np.where(self._objective(Pall[rs], ts) >= known[rs], ts, -np.inf)
+            starts = np.flatnonzero(np.r_[True, rs[1:] != rs[:-1]])
+            last = np.maximum.reduceat(can, starts)
+            keep = ts <= np.repeat(last, np.diff(np.r_[starts, rs.size]))
+            rs, ts, ps = rs[keep], ts[keep], ps[keep]
+        if rs.size:
             order = np.argsort(rs.astype(np.int64) * (int(ts.max()) + 1) + ts.astype(np.int64), kind="stable")
             rs, ts, ps = rs[order], ts[order], ps[order]
             csum = np.cumsum(ps)
@@ -298,6 +324,37 @@ class BeamSearch:
         ub[owner[starts]] = np.maximum.reduceat(s, starts)
         return ub
 
+    def claimable(self, csr, tau, alive, cap, rows):
+        """Whether a beam at any centre a candidate may take can still claim a galaxy.
+
+        False for a row means every search and re-score of that candidate gives nothing,
+        now and after any removal or smaller cap: each alive neighbour needs more than
+        ``cap`` even at its least offset from any centre within the shift radius (the
+        angle from the seed less the shift radius, less a margin that covers the search's
+        float32 gnomonic plane).
+
+        Parameters
+        ----------
+        csr : tuple (indptr, indices, sep_arcmin)
+        tau, alive : arrays (N,)
+        cap : float
+        rows : array of int
+        """
+        indptr, indices, sep = csr
+        rows = np.asarray(rows, dtype=np.intp)
+        counts = indptr[rows + 1] - indptr[rows]
+        pos = np.repeat(indptr[rows] - np.cumsum(counts) + counts, counts) + np.arange(counts.sum())
+        owner = np.repeat(np.arange(rows.size), counts)
+        gal = indices[pos]
+        live = alive[gal]
+        owner, gal, gap = owner[live], gal[live], sep[pos[live]]
+        gap = np.clip(gap - self.shift_arcmin * (1 + 1e-5) - 1e-3, 0, None)
+        b = np.where(gap <= self.cut_arcmin, self.beam.response_theta2(np.square(np.minimum(gap, self.cut_arcmin))),
+                     0.0)
+        with np.errstate(divide="ignore"):
+            ok = (b > 0) & (whole_seconds(tau[gal] / b**2) <= cap)
+        return np.bincount(owner[ok], minlength=rows.size) > 0
+
     # -- search ------------------------------------------------------------------------------
     def evaluate(self, seeds, neighbours, vec, prob, tau, alive, cap, full=True, also=None):
         """Best centre for each seed.
@@ -372,9 +429,9 @@ class BeamSearch:
         tau_nb, p_nb = tau[nb], prob[nb]
         r = self.shift_arcmin
 
-        def score(cx, cy):
+        def score(cx, cy, floor, valid=None):
             theta2 = np.square(cx[:, :, None] - gx[:, None, :]) + np.square(cy[:, :, None] - gy[:, None, :])
-            return self._score_theta2(theta2, nb_ok, tau_nb, p_nb, caps)
+            return self._score_theta2(theta2, nb_ok, tau_nb, p_nb, caps, floor=floor, valid=valid)
 
         grid = (r * self._grid if full else np.zeros((1, 2))).astype(np.float32)
         cx = np.repeat(grid[None, :, 0], B, axis=0)
@@ -396,7 +453,7 @@ class BeamSearch:
             inside = np.hypot(ax, ay) <= r * (1 + 1e-6)
             cx = np.concatenate([cx, np.where(inside, ax, 0)[:, None]], axis=1)
             cy = np.concatenate([cy, np.where(inside, ay, 0)[:, None]], axis=1)
-        s, T, _ = score(cx, cy)
+        s, T, _ = score(cx, cy, np.full(B, -np.inf))  # only each seed's best centre is used
         rows = np.arange(B)
         best = np.argmax(s, axis=1)
         bx, by = cx[rows, best], cy[rows, best]
@@ -420,8 +477,9 @@ class BeamSearch:
         for _ in range(levels):
             tx = bx[:, None] + h * dx[None, :]
             ty = by[:, None] + h * dy[None, :]
-            st, Tt, _ = score(tx, ty)
-            st = np.where(np.hypot(tx, ty) > r, -np.inf, st)
+            inside = np.hypot(tx, ty) <= r
+            st, Tt, _ = score(tx, ty, s_best, inside)  # only a better centre inside the shift radius is used
+            st = np.where(inside, st, -np.inf)
             j = np.argmax(st, axis=1)
             better = st[rows, j] > s_best
             bx = np.where(better, tx[rows, j], bx)

@@ -231,6 +231,9 @@ def plan_piso(problem, search: BeamSearch, budget_s, *, fast=True):
     score_of = np.full(seeds.size, -np.inf)
     T_of = np.full(seeds.size, np.nan)
     centre = np.zeros((seeds.size, 3))
+    # fast: candidates that can claim nothing any more (BeamSearch.claimable): every later
+    # search or re-score of theirs gives nothing, so they are left out of all of them
+    dead = np.zeros(seeds.size, bool)
     heap = [(-s, int(k), 0, 0) for k, s in enumerate(ub) if np.isfinite(s)]
     heapq.heapify(heap)
 
@@ -241,6 +244,17 @@ def plan_piso(problem, search: BeamSearch, budget_s, *, fast=True):
             if np.isfinite(sk):
                 heapq.heappush(heap, (-sk, int(k), int(version[k]), level))
 
+    def bury(ks, s):
+        """fast: mark dead those of ``ks`` that scored nothing (``s``) and can claim nothing;
+        their heap entry goes (as the re-score of a time above the time left would drop it)."""
+        if not fast:
+            return
+        ks = ks[~np.isfinite(s)]
+        if ks.size:
+            gone = ks[~search.claimable(csr, tau, alive, cap(), ks)]
+            dead[gone] = True
+            version[gone] += 1
+
     def search_full(ks):
         ks = np.unique(np.asarray(ks, dtype=np.intp))
         # fast: the last centre is tried too, so a search never scores below it
@@ -248,10 +262,12 @@ def plan_piso(problem, search: BeamSearch, budget_s, *, fast=True):
         s, T, c = search.evaluate(seeds[ks], [neighbours(k) for k in ks], vec, prob, tau, alive, cap(), also=also)
         score_of[ks], T_of[ks], centre[ks], at_centre[ks] = s, T, c, s
         push(ks, s, 2)
+        bury(ks, s)
 
     def estimate(ks, keep_old):
         """Re-score at the old centres; the old score stays the priority if it is higher."""
         ks = np.unique(np.asarray(ks, dtype=np.intp))
+        ks = ks[~dead[ks]]
         if ks.size == 0:
             return
         if fast:
@@ -265,12 +281,14 @@ def plan_piso(problem, search: BeamSearch, budget_s, *, fast=True):
             push(ks[exact], score_of[ks[exact]], 2)
             ks, s = ks[~exact], s[~exact]
         push(ks, np.maximum(s, score_of[ks]) if keep_old else s, 1)
+        bury(ks, s)
 
     def estimate_touched(ks, claimed):
         """:func:`estimate` (keep_old) of ``ks``, re-scoring only those with a claimed galaxy
         inside the cut of their centre or a time above the time left: for the others the
         score at the centre is unchanged, so the last one is reused."""
         ks = np.unique(np.asarray(ks, dtype=np.intp))
+        ks = ks[~dead[ks]]
         if ks.size == 0:
             return
         cos_cut = np.cos(min(np.pi, search.cut_arcmin * (1 + 1e-6) * np.pi / (180 * 60)))
@@ -341,7 +359,7 @@ def plan_piso(problem, search: BeamSearch, budget_s, *, fast=True):
             estimate_touched(touched[(tier[touched] > 0) | (touched == k)], gone)
         else:
             estimate(touched[(tier[touched] > 0) | (touched == k)], keep_old=True)
-        too_long = np.flatnonzero((tier > 0) & (T_of > remaining))
+        too_long = np.flatnonzero((tier > 0) & (T_of > remaining) & ~dead)
         if remaining >= search.tmin:
             estimate(too_long, keep_old=False)
     return chosen

@@ -184,3 +184,66 @@ def test_response_theta2_cosine_taper_any_offset(frac, ghz):
     beam = CosineTaperBeam.katbeam(ghz * u.GHz)
     theta = frac * beam.cut_radius_arcmin
     assert abs(float(beam.response_theta2(np.array([theta**2]))[0]) - float(beam.response_arcmin(theta))) <= 1e-8
+
+
+def _random_search_case(seed, n, radius_deg, beam):
+    rng = np.random.default_rng(seed)
+    problem = _clustered_problem(n, seed, radius_deg)
+    search = BeamSearch(VLA_S if beam == "vla" else MEERKAT_L, ExposureModel(minimum=60 * u.s))
+    from piso.planner import _neighbourhoods, _seeds, _tau
+
+    seeds = _seeds(problem, search)
+    csr = _neighbourhoods(search, problem.vec[seeds], problem.vec)
+    tau = _tau(problem, search)
+    alive = rng.random(n) < rng.uniform(0.3, 1.0)
+    return problem, search, seeds, csr, tau, alive, rng
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 10_000), beam=st.sampled_from(["vla", "meerkat"]), cap_s=st.floats(60, 3e4),
+       radius=st.floats(0.2, 3.0))
+def test_sort_pruning_gives_the_same_search(seed, beam, cap_s, radius):
+    """The search with the slow galaxies that cannot end a best claim left unsorted gives the
+    same best centre, score and time for every seed as the search that sorts them all."""
+    import piso.placement as placement
+
+    problem, search, seeds, csr, tau, alive, rng = _random_search_case(seed, 600, radius, beam)
+    rows = rng.choice(seeds.size, min(seeds.size, 40), replace=False)
+    nbs = [csr[1][csr[0][k]:csr[0][k + 1]] for k in rows]
+    also = np.where(rng.random((rows.size, 1)) < 0.5, problem.vec[rng.integers(0, 600, rows.size)], np.nan)
+    args = (seeds[rows], nbs, problem.vec, problem.prob, tau, alive, cap_s)
+    fast = search.evaluate(*args, also=also)
+    placement.SORT_PRUNING = False
+    try:
+        ref = search.evaluate(*args, also=also)
+    finally:
+        placement.SORT_PRUNING = True
+    # the same centres and times; the scores to rounding (the prefix sums run over fewer galaxies)
+    np.testing.assert_allclose(fast[0], ref[0], rtol=1e-12, atol=0)
+    np.testing.assert_array_equal(fast[1], ref[1])
+    np.testing.assert_allclose(fast[2], ref[2], rtol=0, atol=1e-12)
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 10_000), beam=st.sampled_from(["vla", "meerkat"]), cap_s=st.floats(1, 3e3))
+def test_unclaimable_candidates_find_nothing(seed, beam, cap_s):
+    """A candidate that ``claimable`` calls dead gets nothing from a search, nor from a re-score
+    at any centre within its shift radius."""
+    problem, search, seeds, csr, tau, alive, rng = _random_search_case(seed, 400, 1.0, beam)
+    ok = search.claimable(csr, tau, alive, cap_s, np.arange(seeds.size))
+    dead = np.flatnonzero(~ok)
+    if dead.size == 0:
+        return
+    nbs = [csr[1][csr[0][k]:csr[0][k + 1]] for k in dead]
+    s, T, _ = search.evaluate(seeds[dead], nbs, problem.vec, problem.prob, tau, alive, cap_s)
+    assert np.all(s == -np.inf)
+    # any centre within the shift radius of the seed (here: at its edge, towards a neighbour)
+    from piso.placement import _tangent_basis
+
+    east, north = _tangent_basis(problem.vec[seeds[dead]])
+    ang = rng.uniform(0, 2 * np.pi, dead.size)
+    step = np.deg2rad(search.shift_arcmin / 60)
+    c = problem.vec[seeds[dead]] + step * (np.cos(ang)[:, None] * east + np.sin(ang)[:, None] * north)
+    c /= np.linalg.norm(c, axis=1, keepdims=True)
+    s2, _ = search.rescore_csr(c, dead, csr, problem.vec, problem.prob, tau, alive, cap_s)
+    assert np.all(s2 == -np.inf)
