@@ -301,12 +301,12 @@ class PrimaryBeam(abc.ABC):
             object.__setattr__(self, "_theta2_table", table)
         scale, values, slope, n = table
         x = theta2 * scale
+        far = ~(x <= n)  # beyond the table (or NaN): the model itself
         with np.errstate(invalid="ignore"):
             i = np.minimum(x, n - 1).astype(np.intp)
         np.maximum(i, 0, out=i)
         x -= i
         out = values[i] + x * slope[i]
-        far = ~(theta2 * scale <= n)  # beyond the table (or NaN): the model itself
         if far.any():
             out[far] = self.response_arcmin(np.sqrt(np.abs(theta2[far])))
         return out

@@ -198,14 +198,15 @@ class BeamSearch:
         inside = theta2 <= self._cut2
         inside &= nb_ok[:, None, :]
         fi = np.flatnonzero(inside)
-        row, ni = fi // N, fi % N  # row = b * M + m, non-decreasing
-        bi = row // M
+        row = fi // N  # row = b * M + m, non-decreasing
+        gi = fi - (row - row // M) * N  # = b * N + n: the neighbour's place in (B, N)
         resp = self.beam.response_theta2(theta2.ravel()[fi])
         with np.errstate(divide="ignore", invalid="ignore"):
-            tt = whole_seconds(tau_nb[bi, ni] / (resp * resp))
-        good = (resp > 0) & (tt <= caps[bi])
-        row, bi, ni, resp, tt = row[good], bi[good], ni[good], resp[good], tt[good]
-        pw = p_nb[bi, ni] * resp if self.objective != "rate-unweighted" else p_nb[bi, ni]
+            tt = whole_seconds(tau_nb.ravel()[gi] / (resp * resp))
+        good = (resp > 0) & (tt <= (caps[0] if np.all(caps == caps[0]) else caps[gi // N]))
+        if not good.all():
+            row, gi, resp, tt = row[good], gi[good], resp[good], tt[good]
+        pw = p_nb.ravel()[gi] * resp if self.objective != "rate-unweighted" else p_nb.ravel()[gi]
         has = np.bincount(row, minlength=R) > 0
         if self.claim == "all":
             tmax = np.full(R, -np.inf)
