@@ -357,7 +357,7 @@ class BeamSearch:
         return np.bincount(owner[ok], minlength=rows.size) > 0
 
     # -- search ------------------------------------------------------------------------------
-    def evaluate(self, seeds, neighbours, vec, prob, tau, alive, cap, full=True, also=None):
+    def evaluate(self, seeds, neighbours, vec, prob, tau, alive, cap, full=True, also=None, longest=None):
         """Best centre for each seed.
 
         Parameters
@@ -378,6 +378,9 @@ class BeamSearch:
         also : array (B, 3), optional
             One more centre to try for each seed (e.g. its last best centre, so the
             search never returns less than that centre scores now); NaN rows: none.
+        longest : list, optional
+            Appends the longest time of a best claim at any centre tried (0 if none): with any
+            cap from that time up to ``cap`` the search gives the same result.
 
         Returns
         -------
@@ -392,7 +395,7 @@ class BeamSearch:
         sizes = np.array([len(x) for x in live])
         order = np.argsort(sizes)
         M = len(self._grid) + self.galaxy_centres if full else self.quick_centres
-        start = 0
+        start, most = 0, 0.0
         while start < B:
             n = max(sizes[order[start]], 1)
             stop = start + 1
@@ -401,10 +404,13 @@ class BeamSearch:
                 stop += 1
             idx = order[start:stop]
             n = max(sizes[idx].max(), 1)
-            s, t, c = self._evaluate_batch(seeds[idx], [live[i] for i in idx], n, vec, prob, tau, cap, full,
-                                           None if also is None else also[idx])
+            s, t, c, tl = self._evaluate_batch(seeds[idx], [live[i] for i in idx], n, vec, prob, tau, cap, full,
+                                               None if also is None else also[idx])
             score[idx], T[idx], centres[idx] = s, t, c
+            most = max(most, tl)
             start = stop
+        if longest is not None:
+            longest.append(most)
         return score, T, centres
 
     def _evaluate_batch(self, seeds, live, n, vec, prob, tau, cap, full, also=None):
@@ -430,9 +436,15 @@ class BeamSearch:
         tau_nb, p_nb = tau[nb], prob[nb]
         r = self.shift_arcmin
 
+        most = [0.0]  # the longest best claim of any centre tried
+
         def score(cx, cy, floor, valid=None):
             theta2 = np.square(cx[:, :, None] - gx[:, None, :]) + np.square(cy[:, :, None] - gy[:, None, :])
-            return self._score_theta2(theta2, nb_ok, tau_nb, p_nb, caps, floor=floor, valid=valid)
+            out = self._score_theta2(theta2, nb_ok, tau_nb, p_nb, caps, floor=floor, valid=valid)
+            t = out[1][np.isfinite(out[1])]
+            if t.size:
+                most[0] = max(most[0], float(t.max()))
+            return out
 
         grid = (r * self._grid if full else np.zeros((1, 2))).astype(np.float32)
         cx = np.repeat(grid[None, :, 0], B, axis=0)
@@ -490,7 +502,7 @@ class BeamSearch:
             h *= 0.5
         c = seed_vec + _ARCMIN * (bx[:, None] * east + by[:, None] * north)
         c /= np.linalg.norm(c, axis=1, keepdims=True)
-        return s_best, T_best, c
+        return s_best, T_best, c, most[0]
 
     def rescore(self, centres, neighbours, vec, prob, tau, alive, cap):
         """Scores and times of beams kept at ``centres`` (B,3), with the current galaxies and cap."""

@@ -163,6 +163,40 @@ def _booked(book, problem, placed, alive, need):
     return np.concatenate([placed.members, problem.windows.unreachable(book, rows, need[rows])])
 
 
+class _Trail:
+    """The costly steps of a :func:`plan_piso` call, in order, and what they gave, so that a later
+    call on the same problem (a re-plan round with a smaller budget) takes them over for as long
+    as it makes the same steps and the results hold at its own cap.
+
+    A step's result holds at a cap from its longest claim (``longest``) up to the cap it was
+    computed at: a claim is cut by the cap only if it takes longer. Steps whose input is
+    computed afresh (a pick) are checked and never taken over."""
+
+    def __init__(self, before):
+        self.before, self.at, self.steps = before, 0, []
+
+    def recall(self, tag, check, cap=None):
+        """The earlier call's result of this step, or None (and none from here on)."""
+        if self.before is not None and self.at < len(self.before):
+            t, chk, c1, longest, out = self.before[self.at]
+            if t == tag and _same(chk, check) and (cap is None or (cap <= c1 and longest <= cap)):
+                self.at += 1
+                return longest, out
+        self.before = None
+        return None
+
+    def note(self, tag, check, cap, longest, out):
+        self.steps.append((tag, check, cap, longest, out))
+
+
+def _same(a, b):
+    if isinstance(a, tuple):
+        return isinstance(b, tuple) and len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
+    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+        return np.array_equal(a, b)
+    return a == b
+
+
 def plan_piso(problem, search: BeamSearch, budget_s, *, fast=True):
     """Greedy PISO selection.
 
@@ -176,7 +210,9 @@ def plan_piso(problem, search: BeamSearch, budget_s, *, fast=True):
         Speed-ups (default): after a pick, re-score at their centre only the candidates
         whose centre has a claimed galaxy inside the cut (the others' score there is
         unchanged), reuse the seeds, neighbourhoods and upper bounds of an earlier call on
-        the same problem (bounds of a cap at least this one's), and seed pixels of :data:`SEED_SPACING` x the cut radius. ``False``
+        the same problem (bounds of a cap at least this one's) and its searches and re-scores
+        while this call makes the same steps and they hold at this call's cap (:class:`_Trail`),
+        leave out the candidates that can claim nothing any more, and seed pixels of :data:`SEED_SPACING` x the cut radius. ``False``
         re-scores every touched candidate, rebuilds everything and seeds at half the cut
         radius (the reference for the tests).
 
@@ -225,6 +261,9 @@ def plan_piso(problem, search: BeamSearch, budget_s, *, fast=True):
         ub = search.upper_bounds(csr, prob, tau, alive, cap())
         if fast:
             problem.__dict__["_upper_bounds"] = (search, key, cap(), ub)
+    trail = problem.__dict__.get("_trail") if fast else None
+    trail = _Trail(trail[3] if trail is not None and trail[0] is search and trail[1] == key and trail[2] is ub
+                   else None)
     version = np.zeros(seeds.size, np.int64)
     at_centre = np.full(seeds.size, -np.inf)  # score at the current centre, as last computed
     tier = np.zeros(seeds.size, np.int8)
@@ -251,7 +290,10 @@ def plan_piso(problem, search: BeamSearch, budget_s, *, fast=True):
             return
         ks = ks[~np.isfinite(s)]
         if ks.size:
-            gone = ks[~search.claimable(csr, tau, alive, cap(), ks)]
+            got = trail.recall("c", ks, cap())
+            ok = search.claimable(csr, tau, alive, cap(), ks) if got is None else got[1]
+            trail.note("c", ks, cap(), 0.0, ok)
+            gone = ks[~ok]
             dead[gone] = True
             version[gone] += 1
 
@@ -259,7 +301,16 @@ def plan_piso(problem, search: BeamSearch, budget_s, *, fast=True):
         ks = np.unique(np.asarray(ks, dtype=np.intp))
         # fast: the last centre is tried too, so a search never scores below it
         also = np.where((tier[ks] > 0)[:, None], centre[ks], np.nan) if fast else None
-        s, T, c = search.evaluate(seeds[ks], [neighbours(k) for k in ks], vec, prob, tau, alive, cap(), also=also)
+        got = trail.recall("s", ks, cap()) if fast else None
+        if got is None:
+            most = []
+            s, T, c = search.evaluate(seeds[ks], [neighbours(k) for k in ks], vec, prob, tau, alive, cap(),
+                                      also=also, longest=most)
+            got = (most[0], (s, T, c))
+        else:
+            s, T, c = got[1]
+        if fast:
+            trail.note("s", ks, cap(), *got)
         score_of[ks], T_of[ks], centre[ks], at_centre[ks] = s, T, c, s
         push(ks, s, 2)
         bury(ks, s)
@@ -271,7 +322,13 @@ def plan_piso(problem, search: BeamSearch, budget_s, *, fast=True):
         if ks.size == 0:
             return
         if fast:
-            s, T = search.rescore_csr(centre[ks], ks, csr, vec, prob, tau, alive, cap())
+            got = trail.recall("r", ks, cap())
+            if got is None:
+                s, T = search.rescore_csr(centre[ks], ks, csr, vec, prob, tau, alive, cap())
+                t = T[np.isfinite(T)]
+                got = (float(t.max()) if t.size else 0.0, (s, T))
+            s, T = got[1]
+            trail.note("r", ks, cap(), *got)
         else:
             s, T = search.rescore(centre[ks], [neighbours(k) for k in ks], vec, prob, tau, alive, cap())
         T_of[ks], at_centre[ks] = T, s
@@ -338,6 +395,11 @@ def plan_piso(problem, search: BeamSearch, budget_s, *, fast=True):
             continue
         heapq.heappop(heap)
         placed = _fit_window(search, problem, centre[k].copy(), neighbours(k), vec, prob, tau, alive, cap(), book=book)
+        if fast:  # a pick is made afresh and checked: the steps after it are taken over only if it is the same
+            check = (k, None) if placed is None else (k, placed.exposure_s, placed.members.copy(),
+                                                      bool(placed.exposure_s > remaining + 1e-9))
+            trail.recall("p", check)
+            trail.note("p", check, None, 0.0, None)
         if placed is None or placed.members.size == 0:  # nothing left to claim here (or in its window)
             version[k] += 1
             continue
@@ -362,6 +424,8 @@ def plan_piso(problem, search: BeamSearch, budget_s, *, fast=True):
         too_long = np.flatnonzero((tier > 0) & (T_of > remaining) & ~dead)
         if remaining >= search.tmin:
             estimate(too_long, keep_old=False)
+    if fast:
+        problem.__dict__["_trail"] = (search, key, ub, trail.steps)
     return chosen
 
 

@@ -247,3 +247,52 @@ def test_unclaimable_candidates_find_nothing(seed, beam, cap_s):
     c /= np.linalg.norm(c, axis=1, keepdims=True)
     s2, _ = search.rescore_csr(c, dead, csr, problem.vec, problem.prob, tau, alive, cap_s)
     assert np.all(s2 == -np.inf)
+
+
+@pytest.mark.parametrize("beam, radius_deg, budget_h", [("meerkat", 10.0, 1.5), ("vla", 1.5, 3.0)])
+def test_an_earlier_rounds_trail_gives_the_same_plan(beam, radius_deg, budget_h):
+    """A re-plan round that takes over the searches of the round before (while it makes the same
+    steps and their claims fit its cap) chooses the same beams as one that searches afresh (to
+    rounding: a search's sums run over the galaxies its cap lets in, so two seeds that find the
+    same beam may swap when their scores tie to 1e-9)."""
+    problem = _clustered_problem(1500, 7, radius_deg)
+    search = BeamSearch(VLA_S if beam == "vla" else MEERKAT_L, ExposureModel(minimum=60 * u.s))
+    budget = budget_h * 3600
+    plan_piso(problem, search, budget)
+    for frac in (0.95, 0.7, 0.4, 0.41, 0.1, 1.0):
+        fresh = Problem(index=problem.index, vec=problem.vec, prob=problem.prob, distance_mpc=problem.distance_mpc)
+        fresh.__dict__.update({k: v for k, v in problem.__dict__.items() if k.startswith("_") and k != "_trail"})
+        assert "_trail" in problem.__dict__
+        a = plan_piso(problem, search, frac * budget)
+        b = plan_piso(fresh, search, frac * budget)
+        assert len(a) == len(b) and len(a) > 0
+        for x, y in zip(a, b):
+            np.testing.assert_allclose(x.centre, y.centre, rtol=0, atol=1e-9)
+            assert x.exposure_s == y.exposure_s and x.score == pytest.approx(y.score, rel=1e-8)
+            np.testing.assert_array_equal(np.sort(x.members), np.sort(y.members))
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 10_000), beam=st.sampled_from(["vla", "meerkat"]), cap_s=st.floats(100, 3e4),
+       u01=st.floats(0, 1), radius=st.floats(0.2, 3.0))
+def test_a_search_holds_down_to_its_longest_claim(seed, beam, cap_s, u01, radius):
+    """A search (and a re-score) at a cap gives the same result at any smaller cap down to the
+    longest claim it met (``longest``, the max of the re-score's times): what lets a later
+    re-plan round take it over (``planner._Trail``)."""
+    problem, search, seeds, csr, tau, alive, rng = _random_search_case(seed, 600, radius, beam)
+    rows = rng.choice(seeds.size, min(seeds.size, 30), replace=False)
+    nbs = [csr[1][csr[0][k]:csr[0][k + 1]] for k in rows]
+    args = (seeds[rows], nbs, problem.vec, problem.prob, tau, alive)
+    most = []
+    a = search.evaluate(*args, cap_s, longest=most)
+    low = max(most[0], search.tmin) + u01 * (cap_s - max(most[0], search.tmin))
+    b = search.evaluate(*args, min(low, cap_s))
+    np.testing.assert_allclose(a[0], b[0], rtol=1e-12, atol=0)
+    np.testing.assert_array_equal(a[1], b[1])
+    np.testing.assert_allclose(a[2], b[2], rtol=0, atol=1e-12)
+    s, T = search.rescore_csr(a[2], rows, csr, problem.vec, problem.prob, tau, alive, cap_s)
+    t = T[np.isfinite(T)]
+    low = max(t.max() if t.size else 0.0, search.tmin) + u01 * (cap_s - max(t.max() if t.size else 0.0, search.tmin))
+    s2, T2 = search.rescore_csr(a[2], rows, csr, problem.vec, problem.prob, tau, alive, min(low, cap_s))
+    np.testing.assert_allclose(s, s2, rtol=1e-12, atol=0)
+    np.testing.assert_array_equal(T, T2)
