@@ -11,11 +11,7 @@ of :mod:`piso.observing`:
    parts of whole seconds between phase-calibrator visits, targets are grouped around
    their phase calibrator (the group that sets first goes first, its earliest-setting
    target first);
-3. **time** every scan (:mod:`piso.observing.timeline`): slews, waits, set-up, az/el; a
-   fresh calibrated order whose walk lets pointings set before their turn is walked again
-   with its deadline-tight tail in order of setting (from ever further back,
-   :data:`REPAIR_REACH`, the last from the second target on), and the walk that keeps the
-   most probability is kept;
+3. **time** every scan (:mod:`piso.observing.timeline`): slews, waits, set-up, az/el;
 4. **cut** (:mod:`piso.observing.cut`): a pointing is *whole* or absent -- a pointing
    with a part left out is dropped with all its parts; when the block overruns, the
    pointings of least probability per second of block they use (exposure, slews, waits,
@@ -66,10 +62,6 @@ block). The timeline adds ``"sets before it can be observed"`` (its window is
 shorter than its exposure, or it would set before the scan ends),
 ``"budget spent"`` (cut by value) and, with ``rise_wait=False``,
 ``"unobservable: not up at start"``."""
-
-REPAIR_REACH = (1.0, 2.0, 4.0, np.inf)
-"""How far back a calibrated walk that let pointings set re-orders its tail by set time (in
-exposures of the pointings lost; each reach is one more walk, kept if it keeps more)."""
 
 MAX_CUTS = 8
 """Most order → time → cut rounds (each drops at least one pointing; 2-3 are typical)."""
@@ -365,32 +357,7 @@ def _drop_orphan_calibrators(raw, n):
     return out
 
 
-def _sets_repair(seq, raw, left, ctx, reach=1.0):
-    """The order ``seq`` with its tail from the first pointing that ended close to its set
-    (within ``reach`` times the exposure of those that set before their turn, and a minute
-    each) in order of setting; None when no pointing set before its turn."""
-    n, exp, set_s = len(ctx["units"]), ctx["exp"], ctx["set_s"]
-    lost = [k for k, r in left if r == SETS]
-    if not lost or len(seq) < 3:
-        return None
-    need = reach * (float(exp[lost].sum()) + 60.0 * len(lost))
-    stop = {s["k"]: s["stop"] for s in raw if s["k"] < n}
-    p = next((i for i, k in enumerate(seq) if i >= 1 and k in stop and set_s[k] - stop[k] < need), None)
-    if p is None:
-        p = min(seq.index(k) for k in lost if k in seq) if any(k in seq for k in lost) else None
-    if p is None or p < 1:
-        return None
-    tail = sorted(seq[p:], key=lambda k: set_s[k])
-    return list(seq[:p]) + tail if tail != list(seq[p:]) else None
-
-
-def _kept_probability(raw, ctx):
-    """Probability of the whole pointings of a block's scans."""
-    n, owner, pts = len(ctx["units"]), ctx["owner"], ctx["pointings"]
-    return sum(pts[pi].probability for pi in whole_pointings(raw, owner, ctx["units"], n))
-
-
-def _one_block(ctx, idx, max_seconds, fill=None, seq=None, _fresh=False):
+def _one_block(ctx, idx, max_seconds, fill=None, seq=None):
     """Order, (calibrators,) time the target units ``idx``, then ``fill`` where they fit.
 
     ``seq``: an earlier order (after a cut the block is re-timed in the same order, the
@@ -416,21 +383,6 @@ def _one_block(ctx, idx, max_seconds, fill=None, seq=None, _fresh=False):
     if ctx["calset"] is not None:
         from .calibrators.schedule import calibrator_timeline
 
-        if seq is None and not ctx["ranked"] and not _fresh:
-            # a fresh order: if its walk lets pointings set, the walk again with the order's
-            # deadline-tight tail in order of setting; the block that keeps more is kept
-            raw, left, info, ordering, used = _one_block(ctx, idx, max_seconds, fill, seq=None, _fresh=True)
-            best, best_p = (raw, left, info, ordering, used), _kept_probability(raw, ctx)
-            tried = set()
-            for reach in REPAIR_REACH:
-                again = _sets_repair(used, raw, left, ctx, reach)
-                if again is None or tuple(again) in tried:
-                    continue
-                tried.add(tuple(again))
-                got = _one_block(ctx, idx, max_seconds, fill, seq=again, _fresh=True)
-                if _kept_probability(got[0], ctx) > best_p + 1e-15:
-                    best, best_p = got, _kept_probability(got[0], ctx)
-            return best
         raw, info = calibrator_timeline(
             ctx["units"], idx, ctx["tel"], ctx["model"], ctx["antenna"], ctx["start"], budget, settings,
             ctx["calset"], ctx["band"], ctx["ra"], ctx["dec"], exp, release, set_s, ctx["cur0"], left,

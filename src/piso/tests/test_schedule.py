@@ -486,26 +486,3 @@ def test_calibrators_off_is_the_old_schedule():
     assert [p.name for p in a.pointings] == [p.name for p in b.pointings]
     assert a.summary["total_calibrator_s"] == 0 and a.summary["n_calibrator_scans"] == 0
     assert all(s.kind == "target" and s.setup_s == 0 for s in a.scans)
-
-
-@pytest.mark.parametrize("n", [38, 40])
-def test_calibrated_block_loses_no_pointing_that_setting_order_keeps(n):
-    """A field that sets 3 h into the block, with about as much to observe (VLA S, calibrators
-    on): when the pointings walked in order of setting all end before they set, the block keeps
-    them all (before the walk's re-ordered tail it let 2 of 38 and 1 of 40 set)."""
-    from piso.calibrators.select import CalibratorSettings
-
-    rng = np.random.default_rng(3)
-    ra, dec = RA0 + rng.uniform(-2.5, 2.5, n), DEC0 + rng.uniform(-1.5, 1.5, n)
-    pts = [_pointing(f"T{i:02d}", ra[i], dec[i], 240.0, 0.01) for i in range(n)]
-    start = rise_set(VLA, RA0, DEC0, START).set - 3 * u.h
-    sets = (rise_set(VLA, ra, dec, start).set - start).sec
-    meta = {"method": "piso", "band": "S", "telescope": "vla"}
-    settings = ScheduleSettings(start=start, calibrators=CalibratorSettings(band="S"))
-    by_set = schedule_plan(Plan([pts[i] for i in np.argsort(sets)], meta), VLA, settings, budget_s=5 * 3600,
-                           keep_order=True)
-    assert len(by_set.pointings) == n  # the order of setting keeps every pointing
-    got = schedule_plan(Plan(pts, meta), VLA, settings, budget_s=5 * 3600)
-    assert len(got.pointings) == n and not got.summary["left_out"], got.summary["left_out"]
-    first = [s for s in got.scans if s.kind == "target"][0]
-    assert first.name == pts[int(np.argmin(sets))].name  # the earliest-setting first, as in the paper
