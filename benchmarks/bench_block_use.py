@@ -124,7 +124,7 @@ def _eff(e):
 
 COLUMNS = [("map", "{}"), ("start", "{}"), ("how", "{}"), ("pointings", "{}"), ("scans", "{}"),
            ("targets_h", "{:.2f}"), ("cal_h", "{:.2f}"), ("slew_h", "{:.2f}"), ("wait_h", "{:.2f}"),
-           ("tail_h", "{:.2f}"), ("use", "{:.0%}"), ("region_up", "{:.0%}"), ("P", "{:.4f}"),
+           ("tail_h", "{:.2f}"), ("use", "{:.1%}"), ("region_up", "{:.0%}"), ("P", "{:.4f}"),
            ("P_of_up", "{:.0%}"), ("galaxies", "{}"), ("settle_s", "{:.1f}"), ("after_set_h", "{:.2f}"),
            ("bound", "{:.0%}"), ("block_h", "{:.2f}"), ("returned_h", "{:.2f}"), ("P_eff_before", "{:.4f}"),
            ("eff", "{}"), ("moved_min", "{:.0f}"), ("wall_s", "{:.0f}"), ("why", "{}")]

@@ -389,7 +389,7 @@ def test_efficiency_rule_invariants(rows, slew_s, fill):
 
 
 def test_efficiency_rule_by_selection_on_a_slew_bound_mosaic(shared_data):
-    """#30 with --start auto (a mosaic of short scans, slews > 10 % of the block): the block is
+    """#20 with --start auto (a mosaic of short scans, slews > 10 % of the block): the block is
     selected again with a longer shortest exposure and then has >= 90 % of the block on source or
     calibrators (more than the first block), recomputed from the scans, at most
     EFFICIENCY_MAX_LOSS of the probability of the first block (before any efficiency rule) given
@@ -402,7 +402,7 @@ def test_efficiency_rule_by_selection_on_a_slew_bound_mosaic(shared_data):
     from piso.pipeline import PlanRequest, block_use, observe_auto, prepare, resolve_start
     from piso.schedule import ScheduleSettings
 
-    path = shared_data / "simulated" / "bns_hlv_design_30.multiorder.fits.gz"
+    path = shared_data / "simulated" / "bns_hlv_design_20.multiorder.fits.gz"
     if not path.exists():
         pytest.skip("map missing")
     inputs = prepare(PlanRequest(skymap=str(path), catalog=uniform_in_volume(Localization.read(path), 5000, seed=1),
