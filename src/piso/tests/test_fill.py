@@ -52,18 +52,25 @@ def test_deepen_is_the_optimum_of_sum_p_sqrt_t():
 NOW = Time("2026-12-15T11:30:00")
 
 
-def _block(shared_data, event, n):
-    from piso.calibrators.select import CalibratorSettings
+def _sim_inputs(shared_data, event, n):
+    """Inputs of a shared simulated map with ``n`` synthetic galaxies in its 90 % volume (7.5 h)."""
     from piso.catalogs.synthetic import uniform_in_volume
     from piso.localization import Localization
-    from piso.pipeline import PlanRequest, observe_auto, prepare, resolve_start
-    from piso.schedule import ScheduleSettings
+    from piso.pipeline import PlanRequest, prepare
 
     path = shared_data / "simulated" / f"bns_hlv_design_{event}.multiorder.fits.gz"
     if not path.exists():
         pytest.skip(f"{path.name} missing")
-    cat = uniform_in_volume(Localization.read(path), n, seed=1)
-    inputs = prepare(PlanRequest(skymap=str(path), catalog=cat, time_budget=7.5 * u.h))
+    return prepare(PlanRequest(skymap=str(path), catalog=uniform_in_volume(Localization.read(path), n, seed=1),
+                               time_budget=7.5 * u.h))
+
+
+def _block(shared_data, event, n):
+    from piso.calibrators.select import CalibratorSettings
+    from piso.pipeline import observe_auto, resolve_start
+    from piso.schedule import ScheduleSettings
+
+    inputs = _sim_inputs(shared_data, event, n)
     start, _ = resolve_start("auto", inputs, now=NOW)
     sett = ScheduleSettings(start=start, calibrators=CalibratorSettings(band="S"), max_seconds=0.3)
     plan, sett = observe_auto(inputs, "piso", sett)
@@ -257,17 +264,11 @@ def test_efficiency_rule_holds_on_every_scan_and_says_what_it_costs(shared_data)
     (recomputed from the scans), at most 5 % of the probability given up against the same block
     without the rule, more time on source or calibrators, and the block stays whole and reached."""
     from piso.calibrators.select import CalibratorSettings
-    from piso.catalogs.synthetic import uniform_in_volume
-    from piso.localization import Localization
     from piso.observing.fill import EFFICIENCY_MAX_LOSS, SCAN_EFFICIENCY
-    from piso.pipeline import PlanRequest, observe, prepare
+    from piso.pipeline import observe
     from piso.schedule import ScheduleSettings
 
-    path = shared_data / "simulated" / "bns_hlv_design_14.multiorder.fits.gz"
-    if not path.exists():
-        pytest.skip("map missing")
-    inputs = prepare(PlanRequest(skymap=str(path), catalog=uniform_in_volume(Localization.read(path), 5000, seed=1),
-                                 time_budget=7.5 * u.h))
+    inputs = _sim_inputs(shared_data, 14, 5000)
     # no time-limited local search: the same order in both blocks, whatever the machine's load
     sett = ScheduleSettings(start=Time("2026-12-15T19:00:00"), calibrators=CalibratorSettings(band="S"),
                             max_seconds=0.0)
@@ -296,17 +297,11 @@ def test_auto_start_does_not_wait_for_the_region(shared_data):
     near the best (what the old rule took) would have waited over an hour."""
     from astropy.time import TimeDelta
 
-    from piso.catalogs.synthetic import uniform_in_volume
-    from piso.localization import Localization
-    from piso.pipeline import (AUTO_SHARE, AUTO_STEP_S, LEAD_SHARE, PlanRequest, observable_probability, prepare,
+    from piso.pipeline import (AUTO_SHARE, AUTO_STEP_S, LEAD_SHARE, observable_probability,
                                resolve_start)
     from piso.visibility import observable_window
 
-    path = shared_data / "simulated" / "bns_hlv_design_24.multiorder.fits.gz"
-    if not path.exists():
-        pytest.skip("map missing")
-    inputs = prepare(PlanRequest(skymap=str(path), catalog=uniform_in_volume(Localization.read(path), 1000, seed=1),
-                                 time_budget=7.5 * u.h))
+    inputs = _sim_inputs(shared_data, 24, 1000)
     start, how = resolve_start("auto", inputs, now=NOW)
     grid = observable_probability(inputs, np.arange(0.0, 86400.0, AUTO_STEP_S), NOW, weighted=True)
     off = (start - NOW).to_value(u.s)
@@ -396,17 +391,11 @@ def test_efficiency_rule_by_selection_on_a_slew_bound_mosaic(shared_data):
     up; every pointing is at least that exposure, the summary's settings say so, and the block is
     whole, reached and inside its budget."""
     from piso.calibrators.select import CalibratorSettings
-    from piso.catalogs.synthetic import uniform_in_volume
-    from piso.localization import Localization
     from piso.observing.fill import EFFICIENCY_MAX_LOSS
-    from piso.pipeline import PlanRequest, block_use, observe_auto, prepare, resolve_start
+    from piso.pipeline import block_use, observe_auto, resolve_start
     from piso.schedule import ScheduleSettings
 
-    path = shared_data / "simulated" / "bns_hlv_design_20.multiorder.fits.gz"
-    if not path.exists():
-        pytest.skip("map missing")
-    inputs = prepare(PlanRequest(skymap=str(path), catalog=uniform_in_volume(Localization.read(path), 5000, seed=1),
-                                 time_budget=7.5 * u.h))
+    inputs = _sim_inputs(shared_data, 20, 5000)
     start, _ = resolve_start("auto", inputs, now=NOW)
     plan, sett = observe_auto(inputs, "piso", ScheduleSettings(start=start, calibrators=CalibratorSettings(band="S")))
     s = plan.summary
